@@ -1,0 +1,1 @@
+"""Co-simulation of the controller against the plant: scenarios, sweeps, results, CLI."""

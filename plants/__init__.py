@@ -1,0 +1,1 @@
+"""Modelica-style plant models and their FMU build."""
