@@ -1,0 +1,166 @@
+"""The paper's three controllers evaluated at a measured state (x, y, theta, v, omega).
+
+- ``nominal``: eqs. (virtual) and (u), Proposition 1;
+- ``pmn``: Freeman-Kokotovic pointwise min-norm control for the CLF calV;
+- ``qp``: the CLF-CBF gamma-m QP, eq. (QP1), Proposition 5.
+
+Near the origin every division by rho uses rho_r = max(rho, rho_min); outside the safe
+set (h <= 0) the QP controller brakes, u = (-k_z v, -k_omega omega) (docs/theory.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fmu_controller import _kernel
+from fmu_controller.lyapunov import lyapunov_P
+from fmu_controller.params import ControllerParams
+from fmu_controller.polar import polar_coordinates
+from fmu_controller.qp import (
+    ACTIVE_NONE,
+    QPSolution,
+    gamma_f,
+    solve_closed_form,
+    solve_proxsuite,
+)
+
+MODES = ("nominal", "pmn", "qp")
+MODE_INDEX = {name: i for i, name in enumerate(MODES)}
+STATE_NAMES = ("x", "y", "theta", "v", "omega")
+SOLVERS = {"closed_form": solve_closed_form, "proxsuite": solve_proxsuite}
+
+
+def kernel_parameters(params: ControllerParams) -> tuple[float, ...]:
+    """The parameter tuple of the generated kernel, with P from python-control."""
+    P = lyapunov_P(params.lam, params.k_rho, params.k_alpha)
+    values = params.as_dict() | {"p11": P[0, 0], "p12": P[0, 1], "p22": P[1, 1]}
+    return tuple(float(values[name]) for name in _kernel.PARAMETERS)
+
+
+def check_state(state: Sequence[float]) -> tuple[float, ...]:
+    """The measured state as 5 finite floats, or ValueError naming the bad component."""
+    if len(state) != len(STATE_NAMES):
+        raise ValueError(f"state must have 5 components {STATE_NAMES}, got {len(state)}")
+    out = tuple(float(s) for s in state)
+    for name, value in zip(STATE_NAMES, out, strict=True):
+        if not math.isfinite(value):
+            raise ValueError(f"state component {name} must be finite, got {value!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """Control and diagnostics at one state (the FMU's outputs)."""
+
+    u1: float
+    u2: float
+    h: float
+    B: float
+    V: float
+    delta1: float = 0.0
+    delta2: float = 0.0
+    active_set: int = ACTIVE_NONE
+    safe: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("u1", "u2", "h", "B", "V", "delta1", "delta2"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+
+class Controller:
+    """One of the paper's controllers with fixed parameters.
+
+    Parameters
+    ----------
+    params : ControllerParams
+    mode : {"nominal", "pmn", "qp"}
+    solver : {"closed_form", "proxsuite"}
+        QP solver of the ``qp`` mode.
+    """
+
+    def __init__(
+        self, params: ControllerParams, mode: str = "qp", solver: str = "closed_form"
+    ) -> None:
+        if mode not in MODE_INDEX:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
+        self.params = params
+        self.mode = mode
+        self.solver = solver
+        self._kernel_params = kernel_parameters(params)
+
+    def kernel(self, state: Sequence[float]) -> dict[str, float]:
+        """Every kernel output (symbolic.kernel_expressions) at a measured state."""
+        x, y, theta, v, omega = check_state(state)
+        rho, phi, alpha = polar_coordinates(x, y, theta)
+        rho_r = max(float(rho), self.params.rho_min)
+        values = _kernel.kernel(
+            rho_r, float(phi), float(alpha), x, y, theta, v, omega, self._kernel_params
+        )
+        out = dict(zip(_kernel.OUTPUTS, (float(a) for a in values), strict=True))
+        out.update(rho=float(rho), rho_r=rho_r, phi=float(phi), alpha=float(alpha))
+        return out
+
+    def __call__(self, state: Sequence[float]) -> ControlOutput:
+        k = self.kernel(state)
+        safe = k["h"] > 0.0
+        B = k["B"] if safe else math.inf
+        if self.mode == "nominal":
+            return ControlOutput(k["u1_nom"], k["u2_nom"], k["h"], B, k["calV"], safe=safe)
+        if self.mode == "pmn":
+            u_bar = pmn_u_bar(k)
+            return ControlOutput(k["rho_r"] * u_bar[0], u_bar[1], k["h"], B, k["calV"], safe=safe)
+        if not safe:  # outside the safe set B is undefined: brake (docs/theory.md)
+            v, omega = state[3], state[4]
+            return ControlOutput(
+                -self.params.k_z * v,
+                -self.params.k_omega * omega,
+                k["h"],
+                B,
+                k["calV"],
+                safe=False,
+            )
+        sol = self.solve_qp(k)
+        return ControlOutput(
+            k["rho_r"] * sol.u_bar[0],
+            sol.u_bar[1],
+            k["h"],
+            B,
+            k["calV"],
+            float(sol.delta[0]),
+            float(sol.delta[1]),
+            sol.active_set,
+            True,
+        )
+
+    def qp_data(self, k: dict[str, float]) -> tuple[np.ndarray, float, np.ndarray, float]:
+        """(L1, b1, L2, b2) of the gamma-m QP (eq. QP1) from kernel outputs."""
+        L1 = np.array([k["Lg1_calV_1"], k["Lg1_calV_2"]])
+        b1 = -gamma_f(k["Lf1_calV"] + k["alpha_clf"], self.params.gamma)
+        L2 = np.array([k["Lg2_B_1"], k["Lg2_B_2"]])
+        b2 = -(k["Lf2_B"] - k["alpha_B_term"])
+        return L1, b1, L2, b2
+
+    def solve_qp(self, k: dict[str, float]) -> QPSolution:
+        L1, b1, L2, b2 = self.qp_data(k)
+        return SOLVERS[self.solver](L1, b1, L2, b2, self.params.m)
+
+
+def pmn_u_bar(k: dict[str, float]) -> np.ndarray:
+    """Pointwise min-norm u_bar for calV (Freeman & Kokotovic).
+
+    The smallest |u_bar| with Lf1 calV + alpha + Lg1 calV u_bar <= 0:
+    u_bar = -a Lg1^T / |Lg1|^2 if a = Lf1 calV + alpha > 0, else 0. Where Lg1 calV = 0
+    (z = omega_tilde = 0) a = (mu - eps) LfV/(V+1) <= 0, so u_bar = 0 there.
+    """
+    a = k["Lf1_calV"] + k["alpha_clf"]
+    L1 = np.array([k["Lg1_calV_1"], k["Lg1_calV_2"]])
+    n2 = float(L1 @ L1)
+    if a <= 0.0 or n2 == 0.0:
+        return np.zeros(2)
+    return -a * L1 / n2

@@ -1,0 +1,157 @@
+"""The single definition of the controller math, in sympy.
+
+Everything the controllers need from a measured state is written here once, as
+expressions of the polar state (rho, phi, alpha), the Cartesian pose (x, y, theta), the
+velocities (v, omega) and the parameters. ``fmu_controller.codegen`` turns these
+expressions into the Python kernel (``_kernel.py``) and the C kernel of the FMU
+(``fmu/kernel.c``); the time derivatives and Lie derivatives are taken by sympy, not by
+hand. Equation labels refer to the paper (``../shared/paper``).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+# ---------------------------------------------------------------------------
+# sinc(s) = sin(s)/s and its derivative, as opaque functions: the generated code calls
+# numerically careful implementations (series near 0), see fmu_controller.special.
+
+
+class sinc(sp.Function):  # noqa: N801 - printed as the function name
+    """sinc(s) := sin(s)/s, sinc(0) := 1 (paper, after eq. virtual)."""
+
+    nargs = 1
+
+    def fdiff(self, argindex: int = 1) -> sp.Expr:
+        return dsinc(self.args[0])
+
+
+class dsinc(sp.Function):  # noqa: N801
+    """d sinc(s)/ds = (s cos s - sin s)/s^2."""
+
+    nargs = 1
+
+    def fdiff(self, argindex: int = 1) -> sp.Expr:
+        raise NotImplementedError("second derivative of sinc is not needed by the controllers")
+
+
+# ---------------------------------------------------------------------------
+# Symbols: kernel inputs and parameters, in the order the generated code takes them.
+
+rho, phi, alpha = sp.symbols("rho phi alpha", real=True)
+x, y, theta, v, omega = sp.symbols("x y theta v omega", real=True)
+INPUTS = (rho, phi, alpha, x, y, theta, v, omega)
+
+lam, k_rho, k_alpha, k_z, k_omega = sp.symbols("lam k_rho k_alpha k_z k_omega", positive=True)
+nu, mu, eps = sp.symbols("nu mu eps", positive=True)
+H_v, H_omega, alpha_B = sp.symbols("H_v H_omega alpha_B", positive=True)
+h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy = sp.symbols("h_c0 h_cx h_cy h_cxx h_cxy h_cyy", real=True)
+p11, p12, p22 = sp.symbols("p11 p12 p22", real=True)
+PARAMETERS = (
+    lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B,
+    h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,
+)  # fmt: skip
+
+# Coordinates of the CLF: chi = (rho, phi, alpha, z, omega_tilde) (Section III-A).
+z, omega_tilde = sp.symbols("z omega_tilde", real=True)
+
+
+def lyapunov_matrix_A() -> sp.Matrix:
+    """A of the output-injection form (eq. output-injection), for xi = (alpha, phi)."""
+    return sp.Matrix([[-k_alpha, lam * k_rho], [-k_rho, 0]])
+
+
+def lyapunov_solution() -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    """Closed-form P = [[p11, p12], [p12, p22]] with A^T P + P A = -I.
+
+    Used by the C kernel (gains are FMU parameters); the Python side computes P with
+    python-control and the tests check both against each other.
+    """
+    a, b, c = sp.symbols("a b c", real=True)
+    P = sp.Matrix([[a, b], [b, c]])
+    A = lyapunov_matrix_A()
+    residual = A.T * P + P * A + sp.eye(2)
+    sol = sp.solve([residual[0, 0], residual[0, 1], residual[1, 1]], [a, b, c], dict=True)[0]
+    return tuple(sp.simplify(sol[s]) for s in (a, b, c))
+
+
+def _kinematics(v_: sp.Expr, omega_: sp.Expr) -> tuple[sp.Expr, sp.Expr, sp.Expr]:
+    """(rho', phi', alpha') of the polar kinematics, eq. (WMR-3)."""
+    return v_ * sp.cos(alpha), v_ / rho * sp.sin(alpha), omega_ - v_ / rho * sp.sin(alpha)
+
+
+def _time_derivative(expr: sp.Expr, rates: tuple[sp.Expr, sp.Expr, sp.Expr]) -> sp.Expr:
+    """d/dt of a function of (rho, phi, alpha) along the given (rho', phi', alpha')."""
+    return sum(sp.diff(expr, q) * r for q, r in zip((rho, phi, alpha), rates, strict=True))
+
+
+def kernel_expressions() -> dict[str, sp.Expr]:
+    """Ordered name -> expression of every kernel output.
+
+    Outputs may use earlier outputs ``z`` and ``omega_tilde`` as symbols; all else is
+    in terms of INPUTS and PARAMETERS.
+    """
+    out: dict[str, sp.Expr] = {}
+
+    # Nominal controller: virtual controls (eq. virtual) and velocity tracking (eq. u).
+    v_star = -k_rho * sp.cos(alpha) * rho
+    omega_star = -k_alpha * alpha - k_rho * sinc(2 * alpha) * (alpha - lam * phi)
+    rates = _kinematics(v, omega)  # along trajectories of the plant (WMR-3)
+    v_star_dot = _time_derivative(v_star, rates)
+    omega_star_dot = _time_derivative(omega_star, rates)
+    out["z"] = (v - v_star) / rho  # z := v_tilde / rho (after eq. errorkinematics)
+    out["omega_tilde"] = omega - omega_star
+    out["v_star"] = v_star
+    out["omega_star"] = omega_star
+    out["v_star_dot"] = v_star_dot
+    out["omega_star_dot"] = omega_star_dot
+    z_dot_drift = -v_star_dot / rho + k_rho * sp.cos(alpha) ** 2 * z - sp.cos(alpha) * z**2
+    out["u1_nom"] = v_star_dot - rho * (
+        k_rho * sp.cos(alpha) ** 2 * z - sp.cos(alpha) * z**2 + k_z * z
+    )  # eq. (u-a)
+    out["u2_nom"] = omega_star_dot - k_omega * omega_tilde  # eq. (u-b)
+
+    # Strict Lyapunov function (eqs. V1, Lyap, Lyap2) and the CLF calV.
+    V1 = (rho**2 + lam * phi**2 + alpha**2) / 2
+    xi = sp.Matrix([alpha, phi])
+    P = sp.Matrix([[p11, p12], [p12, p22]])
+    V2 = (xi.T * P * xi)[0, 0]
+    V = nu * V1 + V2
+    U = (z**2 / k_z + omega_tilde**2 / k_omega) / 2
+    calV = mu * sp.log(V + 1) + U
+    # f of eq. (errorkinematics): the polar kinematics under (v, omega) = (v*, omega*).
+    f = (
+        -k_rho * sp.cos(alpha) ** 2 * rho,
+        -k_rho * sinc(2 * alpha) * alpha,
+        -k_alpha * alpha + lam * k_rho * sinc(2 * alpha) * phi,
+    )
+    LfV = _time_derivative(V, f)
+    out["V1"] = V1
+    out["V2"] = V2
+    out["V"] = V
+    out["calV"] = calV
+    out["LfV"] = LfV
+    # Decay term of the CLF constraint. Printed: eps LfV/(V+1) - |zeta|^2/2, which is
+    # negative; we use its negative (docs/theory.md, "sign of alpha").
+    out["alpha_clf"] = (z**2 + omega_tilde**2) / 2 - eps * LfV / (V + 1)
+    # Lie derivatives of calV along f1, g1 (Section III-C); chi = (rho, phi, alpha, z, wt).
+    f1 = (*rates, z_dot_drift, -omega_star_dot)
+    chi = (rho, phi, alpha, z, omega_tilde)
+    out["Lf1_calV"] = sum(sp.diff(calV, c) * fc for c, fc in zip(chi, f1, strict=True))
+    out["Lg1_calV_1"] = sp.diff(calV, z)
+    out["Lg1_calV_2"] = sp.diff(calV, omega_tilde)
+
+    # Reciprocal CBF by integrator backstepping (Theorem 1, Proposition 4).
+    h = h_c0 + h_cx * x + h_cy * y + h_cxx * x**2 + h_cxy * x * y + h_cyy * y**2
+    B = 1 / h + H_v * v**2 + H_omega * omega**2
+    f2 = (v * sp.cos(theta), v * sp.sin(theta))  # (x', y'); B does not depend on theta
+    out["h"] = h
+    out["B"] = B
+    out["Lf2_B"] = sp.diff(B, x) * f2[0] + sp.diff(B, y) * f2[1]
+    out["Lg2_B_1"] = sp.diff(B, v) * rho  # g2 = [0; diag(rho, 1)]
+    out["Lg2_B_2"] = sp.diff(B, omega)
+    out["alpha_B_term"] = alpha_B / B  # alpha_B(1/B) with alpha_B(s) = alpha_B s
+    return out
+
+
+OUTPUTS = tuple(kernel_expressions().keys())
