@@ -50,8 +50,9 @@ def constraint_rows(L1, b1, L2, b2) -> tuple[np.ndarray, np.ndarray]:
     return C, np.array([b1, b2], dtype=float)
 
 
-def _feasible(value: float, bound: float) -> bool:
-    return value <= bound + _FEAS_TOL * (1.0 + abs(bound))
+def _feasible(value: float, bound: float, scale: float) -> bool:
+    """value <= bound up to rounding; scale bounds the magnitude of the terms of value."""
+    return value <= bound + _FEAS_TOL * (abs(bound) + scale)
 
 
 def solve_closed_form(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
@@ -74,15 +75,16 @@ def solve_closed_form(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
     g12 = float(L1 @ L2)
     g22 = float(L2 @ L2)
     candidates: list[tuple[int, float, float]] = []
-    if _feasible(0.0, b1) and _feasible(0.0, b2):
+    n1, n2 = np.sqrt(g11), np.sqrt(g22)
+    if _feasible(0.0, b1, 0.0) and _feasible(0.0, b2, 0.0):
         candidates.append((ACTIVE_NONE, 0.0, 0.0))
     if g11 > 0.0:
         lam1 = -b1 / g11
-        if lam1 >= 0.0 and _feasible(-lam1 * g12, b2):
+        if lam1 >= 0.0 and _feasible(-lam1 * g12, b2, lam1 * n1 * n2):
             candidates.append((ACTIVE_CLF, lam1, 0.0))
     if g22 > 0.0:
         lam2 = -b2 / g22
-        if lam2 >= 0.0 and _feasible(-lam2 * g12, b1):
+        if lam2 >= 0.0 and _feasible(-lam2 * g12, b1, lam2 * n1 * n2):
             candidates.append((ACTIVE_CBF, 0.0, lam2))
     det = g11 * g22 - g12 * g12
     if det > 0.0:
@@ -98,25 +100,24 @@ def solve_closed_form(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
     return QPSolution(u_bar, delta, active, np.array([lam1, lam2]))
 
 
-def solve_proxsuite(L1, b1: float, L2, b2: float, m: float, eps_abs: float = 1e-13) -> QPSolution:
-    """The same QP solved numerically by proxsuite's dense ProxQP."""
+def solve_proxsuite(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
+    """The same QP solved numerically by proxsuite's dense ProxQP.
+
+    The absolute tolerance starts at 1e-13 and is relaxed tenfold (to at most 1e-11)
+    when ProxQP stops at its iteration limit, as it does on a few badly scaled problems.
+    """
     from proxsuite import proxqp
 
     C, b = constraint_rows(L1, b1, L2, b2)
     H = np.diag([1.0, 1.0, m, m])
-    result = proxqp.dense.solve(
-        H,
-        np.zeros(4),
-        None,
-        None,
-        C,
-        np.full(2, -1e30),
-        b,
-        eps_abs=eps_abs,
-        eps_rel=0.0,
-        max_iter=10000,
-    )
-    if result.info.status != proxqp.QPSolverOutput.PROXQP_SOLVED:
+    for eps_abs in (1e-13, 1e-12, 1e-11):
+        result = proxqp.dense.solve(
+            H, np.zeros(4), None, None, C, np.full(2, -1e30), b,
+            eps_abs=eps_abs, eps_rel=0.0, max_iter=10000,
+        )  # fmt: skip
+        if result.info.status == proxqp.QPSolverOutput.PROXQP_SOLVED:
+            break
+    else:
         raise ValueError(f"gamma-m QP: proxsuite did not solve it ({result.info.status})")
     w = np.asarray(result.x)
     mult = np.maximum(np.asarray(result.z), 0.0)
