@@ -1,0 +1,263 @@
+"""Scenario files: one closed-loop experiment (safe set, gains, initial state, sampling).
+
+A scenario is a TOML file::
+
+    name = "example1"                 # optional, defaults to the file stem
+    description = "..."               # optional
+    stop_time = 8.0                   # s, > 0
+    controller = "qp"                 # "nominal" | "pmn" | "qp"
+
+    [initial_state]                   # all five required, finite, h(x, y) > 0
+    x = 7.0
+    y = 0.63
+    theta = 2.55
+    v = -3.73
+    omega = 4.13
+
+    [params]                          # optional overrides of ControllerParams fields
+    eps = 0.1
+
+    [sampling]                        # optional
+    Ts = 0.001                        # controller sample period (s), > 0
+    delay_samples = 0                 # integer >= 0
+    latency_steps = 0                 # integer >= 0
+    plant_steps_per_sample = 1        # integer >= 1
+
+The paper's two examples ship with the package (``cosim/scenarios/*.toml``); see
+``list_scenarios``. Every key is checked: an unknown key or a bad value raises a
+ValueError naming the key and the file.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field, fields
+from dataclasses import replace as _dc_replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from fmu_controller.controllers import MODES, STATE_NAMES
+from fmu_controller.params import ControllerParams
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+_TOP_KEYS = ("name", "description", "stop_time", "controller", "initial_state", "params",
+             "sampling")  # fmt: skip
+_REQUIRED_TOP_KEYS = ("stop_time", "controller", "initial_state")
+_SAMPLING_DEFAULTS: dict[str, float | int] = {
+    "Ts": 0.001,
+    "delay_samples": 0,
+    "latency_steps": 0,
+    "plant_steps_per_sample": 1,
+}
+_PARAM_KEYS = tuple(f.name for f in fields(ControllerParams))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment, validated on construction.
+
+    Attributes
+    ----------
+    name, description : str
+    stop_time : float
+        Simulated time span [0, stop_time] (s).
+    controller : {"nominal", "pmn", "qp"}
+    initial_state : tuple of 5 floats
+        (x, y, theta, v, omega) at t = 0; finite and strictly inside the safe set.
+    params : ControllerParams
+    Ts : float
+        Sample period of the sampled-data controller (s).
+    delay_samples, latency_steps : int
+        Input delay in whole samples, and computation latency in plant steps (>= 0).
+    plant_steps_per_sample : int
+        Plant communication steps per controller sample (>= 1).
+    source : str or None
+        File the scenario was read from (for messages), None if built in code.
+
+    Raises
+    ------
+    ValueError
+        If a value is out of range or the initial state is not finite or not safe.
+    """
+
+    name: str
+    stop_time: float
+    controller: str
+    initial_state: tuple[float, ...]
+    params: ControllerParams = field(default_factory=ControllerParams)
+    description: str = ""
+    Ts: float = 0.001
+    delay_samples: int = 0
+    latency_steps: int = 0
+    plant_steps_per_sample: int = 1
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, ControllerParams):
+            raise ValueError(f"params must be a ControllerParams, got {type(self.params)}")
+        if self.controller not in MODES:
+            raise ValueError(f"controller must be one of {MODES}, got {self.controller!r}")
+        object.__setattr__(self, "stop_time", _positive_float("stop_time", self.stop_time))
+        object.__setattr__(self, "Ts", _positive_float("Ts", self.Ts))
+        for key in ("delay_samples", "latency_steps", "plant_steps_per_sample"):
+            low = 1 if key == "plant_steps_per_sample" else 0
+            object.__setattr__(self, key, _int_at_least(key, getattr(self, key), low))
+        object.__setattr__(self, "initial_state", self._checked_initial_state())
+
+    def _checked_initial_state(self) -> tuple[float, ...]:
+        state = tuple(self.initial_state)
+        if len(state) != len(STATE_NAMES):
+            raise ValueError(f"initial_state must have the 5 components {STATE_NAMES}")
+        for name, value in zip(STATE_NAMES, state, strict=True):
+            _real(f"initial_state.{name}", value)
+            if not math.isfinite(value):
+                raise ValueError(f"initial_state.{name} must be finite, got {value!r}")
+        h0 = self.params.h(state[0], state[1])
+        if not h0 > 0.0:
+            raise ValueError(
+                f"initial state (x, y) = ({state[0]:g}, {state[1]:g}) is outside the safe set: "
+                f"h = {h0:g} <= 0"
+            )
+        return tuple(float(s) for s in state)
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (validated again).
+
+        ``params`` may be a ControllerParams or a dict of parameter overrides.
+        """
+        unknown = set(changes) - {f.name for f in fields(self)}
+        if unknown:
+            raise ValueError(f"unknown scenario field(s): {', '.join(sorted(unknown))}")
+        if isinstance(changes.get("params"), dict):
+            changes["params"] = self.params.replace(**changes["params"])
+        return _dc_replace(self, **changes)
+
+
+def _real(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{key} must be a real number, got {value!r}")
+    return float(value)
+
+
+def _positive_float(key: str, value: Any) -> float:
+    value = _real(key, value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f"{key} must be a finite number > 0, got {value!r}")
+    return value
+
+
+def _int_at_least(key: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{key} must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def _check_keys(table: dict[str, Any], allowed: tuple[str, ...], where: str, src: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ValueError(
+                f"{src}: unknown key {key!r} in {where}; allowed keys: {', '.join(allowed)}"
+            )
+
+
+def _table(doc: dict[str, Any], key: str, src: str) -> dict[str, Any]:
+    value = doc.get(key, {})
+    if not isinstance(value, dict):
+        raise ValueError(f"{src}: {key!r} must be a table [{key}], got {value!r}")
+    return value
+
+
+def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>") -> Scenario:
+    """Build a Scenario from the parsed TOML document, checking every key.
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed file (top-level keys as in the module docstring).
+    source : str
+        File name used in error messages; its stem is the default ``name``.
+
+    Raises
+    ------
+    ValueError
+        Naming the file and the offending key (unknown, missing or invalid).
+    """
+    _check_keys(doc, _TOP_KEYS, "the top level", source)
+    for key in _REQUIRED_TOP_KEYS:
+        if key not in doc:
+            raise ValueError(f"{source}: missing required key {key!r}")
+    init = _table(doc, "initial_state", source)
+    _check_keys(init, STATE_NAMES, "[initial_state]", source)
+    missing = [k for k in STATE_NAMES if k not in init]
+    if missing:
+        raise ValueError(f"{source}: [initial_state] is missing {', '.join(missing)}")
+    overrides = _table(doc, "params", source)
+    _check_keys(overrides, _PARAM_KEYS, "[params]", source)
+    sampling = _table(doc, "sampling", source)
+    _check_keys(sampling, tuple(_SAMPLING_DEFAULTS), "[sampling]", source)
+    for key in ("name", "description", "controller"):
+        if key in doc and not isinstance(doc[key], str):
+            raise ValueError(f"{source}: {key!r} must be a string, got {doc[key]!r}")
+    try:
+        params = ControllerParams(**overrides)
+    except ValueError as exc:
+        raise ValueError(f"{source}: [params]: {exc}") from exc
+    try:
+        return Scenario(
+            name=doc.get("name", Path(source).stem),
+            description=doc.get("description", ""),
+            stop_time=doc["stop_time"],
+            controller=doc["controller"],
+            initial_state=tuple(init[k] for k in STATE_NAMES),
+            params=params,
+            source=source,
+            **(_SAMPLING_DEFAULTS | sampling),
+        )
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from exc
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package (``cosim/scenarios/*.toml``)."""
+    folder = resources.files("cosim") / "scenarios"
+    return sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Read a scenario: a shipped name (``list_scenarios()``) or a path to a TOML file.
+
+    Raises
+    ------
+    ValueError
+        If the name is unknown, the file cannot be read or parsed, or a key is unknown
+        or invalid; the message names the file and the key.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if not (path.suffix == ".toml" or path.exists()):
+        names = list_scenarios()
+        if text not in names:
+            raise ValueError(
+                f"unknown scenario {text!r}: not a file and not one of {', '.join(names)}"
+            )
+        resource = resources.files("cosim") / "scenarios" / f"{text}.toml"
+        return _parse(resource.read_text(encoding="utf-8"), f"{text}.toml")
+    try:
+        content = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"cannot read scenario file {text}: {exc.strerror or exc}") from exc
+    return _parse(content, text)
+
+
+def _parse(content: str, source: str) -> Scenario:
+    try:
+        doc = tomllib.loads(content)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{source}: invalid TOML: {exc}") from exc
+    return scenario_from_dict(doc, source)
