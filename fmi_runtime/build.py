@@ -1,0 +1,205 @@
+"""Assemble, compile and zip source FMUs built on the shared runtime.
+
+A source FMU directory holds ``modelDescription.xml``, ``sources/`` (runtime,
+generated and model C files plus the FMI headers) and, after
+:func:`fmpy.build.build_platform_binary`, ``binaries/linux64/<id>.so``. The
+``.fmu`` is written atomically next to a ``.fmu.sha256`` file holding the digest
+of every input, so later calls reuse an up-to-date build.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import os
+import shutil
+import sys
+import tempfile
+import uuid
+import zipfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import fmpy
+from fmpy.build import build_platform_binary
+
+from fmi_runtime.description import (
+    ModelSpec,
+    render_config_header,
+    render_model_description,
+    render_variables_c,
+)
+
+#: The C runtime shipped in every FMU.
+RUNTIME_DIR = Path(__file__).parent / "c"
+#: FMI 2.0 headers shipped in every FMU's ``sources/``.
+FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+_FMPY_C_CODE = Path(fmpy.__file__).parent / "c-code"
+#: Default output directory, relative to the current directory.
+DEFAULT_OUT_DIR = Path("build") / "fmus"
+#: CMake options: link libm, hide everything but the fmi2 functions.
+CMAKE_OPTIONS = {
+    "CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm",
+    "CMAKE_C_VISIBILITY_PRESET:STRING": "hidden",
+    "CMAKE_C_FLAGS:STRING": "-Wall -Wextra",
+}
+_PLACEHOLDER_GUID = "{00000000-0000-0000-0000-000000000000}"
+
+
+def _runtime_files() -> dict[str, str]:
+    files = {
+        p.name: p.read_text() for p in sorted(RUNTIME_DIR.iterdir()) if p.suffix in (".c", ".h")
+    }
+    files.update({name: (_FMPY_C_CODE / name).read_text() for name in FMI_HEADERS})
+    return files
+
+
+def source_files(spec: ModelSpec, guid: str) -> dict[str, str]:
+    """All files of the FMU ``{path inside the FMU: text}``, without binaries."""
+    files = {f"sources/{name}": text for name, text in _runtime_files().items()}
+    files.update({f"sources/{name}": text for name, text in spec.sources.items()})
+    files["sources/config.h"] = render_config_header(spec, guid)
+    files["sources/variables.c"] = render_variables_c(spec)
+    files["modelDescription.xml"] = render_model_description(spec, guid)
+    return files
+
+
+def digest(spec: ModelSpec) -> str:
+    """SHA-256 of everything that goes into the FMU (sources, XML, build options)."""
+    h = hashlib.sha256()
+    for path, text in sorted(source_files(spec, _PLACEHOLDER_GUID).items()):
+        h.update(path.encode() + b"\0" + text.encode() + b"\0")
+    h.update(repr(sorted(CMAKE_OPTIONS.items())).encode())
+    h.update(fmpy.__version__.encode())
+    return h.hexdigest()
+
+
+def guid_of(spec: ModelSpec) -> str:
+    """GUID derived from the digest: it changes whenever the model changes."""
+    return "{" + str(uuid.UUID(digest(spec)[:32])) + "}"
+
+
+def assemble_source_fmu(spec: ModelSpec, directory: Path) -> None:
+    """Write the source FMU of ``spec`` into ``directory`` (no binary yet)."""
+    for path, text in source_files(spec, guid_of(spec)).items():
+        target = directory / path
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(text)
+
+
+@contextmanager
+def _cmake_on_path() -> Iterator[None]:
+    """Prefer the ``cmake`` of the running environment (PyPI's cmake)."""
+    old = os.environ.get("PATH", "")
+    bindir = str(Path(sys.executable).parent)
+    os.environ["PATH"] = bindir + os.pathsep + old
+    try:
+        yield
+    finally:
+        os.environ["PATH"] = old
+
+
+@contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    with open(path, "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _zip_directory(directory: Path, target: Path) -> None:
+    with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(p for p in directory.rglob("*") if p.is_file()):
+            zf.write(path, path.relative_to(directory).as_posix())
+
+
+def build_fmu(
+    spec: ModelSpec, out_dir: str | os.PathLike | None = None, force: bool = False
+) -> Path:
+    """Build ``<out_dir>/<model_identifier>.fmu`` unless an up-to-date one exists.
+
+    Parameters
+    ----------
+    spec
+        The model.
+    out_dir
+        Output directory (default ``build/fmus`` relative to the current directory).
+    force
+        Rebuild even if the stored digest matches.
+
+    Returns
+    -------
+    Path
+        The ``.fmu`` file.
+    """
+    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT_DIR
+    out.mkdir(parents=True, exist_ok=True)
+    out = out.resolve()  # CMake needs absolute source paths
+    fmu = out / f"{spec.model_identifier}.fmu"
+    stamp = out / f"{spec.model_identifier}.fmu.sha256"
+    wanted = digest(spec)
+    with _locked(out / f".{spec.model_identifier}.lock"):
+        if not force and fmu.exists() and stamp.exists() and stamp.read_text().strip() == wanted:
+            return fmu
+        with tempfile.TemporaryDirectory(dir=out, prefix=f".{spec.model_identifier}-") as tmp:
+            unzipdir = Path(tmp) / "fmu"
+            cmake_dir = Path(tmp) / "cmake"
+            cmake_dir.mkdir()
+            assemble_source_fmu(spec, unzipdir)
+            with _cmake_on_path():
+                build_platform_binary(unzipdir, cmake_dir, cmake_options=dict(CMAKE_OPTIONS))
+            binary = unzipdir / "binaries" / fmpy.platform / f"{spec.model_identifier}.so"
+            if not binary.exists():
+                raise RuntimeError(f"the build did not produce {binary}")
+            partial = Path(tmp) / fmu.name
+            _zip_directory(unzipdir, partial)
+            os.replace(partial, fmu)
+        stamp.write_text(wanted + "\n")
+    return fmu
+
+
+def _controller_builder() -> Callable[[Path], object] | None:
+    try:
+        from fmu_controller.fmu import build_controller_fmu
+    except ImportError:
+        return None
+    return build_controller_fmu
+
+
+def build_all(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
+    """Build every FMU the project knows (plants, then the controller if present).
+
+    Returns
+    -------
+    dict
+        ``{model identifier: path of the .fmu}``.
+    """
+    from plants import build_plants
+
+    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT_DIR
+    fmus = dict(build_plants(out))
+    controller = _controller_builder()
+    if controller is not None:
+        result = controller(out)
+        if isinstance(result, dict):
+            fmus.update(result)
+        elif result is not None:
+            fmus[Path(result).stem] = Path(result)
+    return fmus
+
+
+def ensure_fmus(out_dir: str | os.PathLike | None = None) -> dict[str, Path]:
+    """Return ``{name: path}`` of all FMUs, building those missing or out of date."""
+    return build_all(out_dir)
+
+
+def extract(fmu: str | os.PathLike, directory: str | os.PathLike) -> Path:
+    """Unzip ``fmu`` into ``directory`` (replacing it) and return it."""
+    directory = Path(directory)
+    shutil.rmtree(directory, ignore_errors=True)
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(directory)
+    return directory

@@ -1,0 +1,427 @@
+"""One declaration of an FMU's variables, rendered as ``modelDescription.xml``,
+``config.h`` and ``variables.c``.
+
+The C runtime (``fmi_runtime/c``) needs, per variable, its value reference,
+causality, variability, initial and range; the XML needs the same plus start
+values, units and the ``ModelStructure``. Both are rendered here from one list of
+:class:`Variable`, so the two can never disagree.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Literal
+from xml.sax.saxutils import quoteattr
+
+VarType = Literal["Real", "Integer", "Boolean"]
+
+#: Source files of the runtime that every FMU compiles, besides the model's own.
+RUNTIME_SOURCES = ("fmi2Functions.c", "variables.c")
+
+#: Log categories known to ``fmi2SetDebugLogging`` (must match fmi2Functions.c).
+LOG_CATEGORIES = {
+    "logStatusError": "Errors (always reported)",
+    "logStatusWarning": "Warnings (always reported)",
+    "logInfo": "Informational messages (when logging is on)",
+}
+
+_C_ENUM = {
+    "causality": {
+        "parameter": "CAUSALITY_PARAMETER",
+        "calculatedParameter": "CAUSALITY_CALCULATED_PARAMETER",
+        "input": "CAUSALITY_INPUT",
+        "output": "CAUSALITY_OUTPUT",
+        "local": "CAUSALITY_LOCAL",
+        "independent": "CAUSALITY_INDEPENDENT",
+    },
+    "variability": {
+        "constant": "VARIABILITY_CONSTANT",
+        "fixed": "VARIABILITY_FIXED",
+        "tunable": "VARIABILITY_TUNABLE",
+        "discrete": "VARIABILITY_DISCRETE",
+        "continuous": "VARIABILITY_CONTINUOUS",
+    },
+    "initial": {
+        None: "INITIAL_NONE",
+        "exact": "INITIAL_EXACT",
+        "approx": "INITIAL_APPROX",
+        "calculated": "INITIAL_CALCULATED",
+    },
+}
+
+# SI base-unit exponents of the unit symbols the unit parser understands.
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+_UNIT_SYMBOLS: dict[str, dict[str, int]] = {
+    "1": {},
+    "kg": {"kg": 1},
+    "g": {"kg": 1},  # factor ignored below; only used if someone writes g
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "A": {"A": 1},
+    "K": {"K": 1},
+    "mol": {"mol": 1},
+    "cd": {"cd": 1},
+    "rad": {"rad": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "Hz": {"s": -1},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI 2.0 scalar variable.
+
+    Parameters
+    ----------
+    name
+        FMI variable name (flat naming convention).
+    type
+        ``"Real"``, ``"Integer"`` or ``"Boolean"``.
+    causality, variability, initial
+        FMI 2.0 attributes; ``initial=None`` omits the attribute.
+    start
+        Start value (required for ``initial`` exact/approx and inputs).
+    unit, description
+        Unit string (Modelica syntax, e.g. ``"m/s2"``) and description.
+    min, max
+        Allowed range of a Real; checked by the runtime for parameters (at exit
+        of initialization) and inputs (when set).
+    derivative_of
+        For a state derivative: the name of its state.
+    dependencies
+        Knowns (inputs and states) this output/derivative depends on; ``None``
+        means "all" and omits the attribute.
+    initial_dependencies
+        Knowns at initialization (inputs, parameters, exact start values) this
+        initial unknown depends on; ``None`` omits the attribute.
+    """
+
+    name: str
+    type: VarType = "Real"
+    causality: str = "local"
+    variability: str = "continuous"
+    initial: str | None = None
+    start: float | int | bool | None = None
+    unit: str | None = None
+    description: str = ""
+    min: float | None = None
+    max: float | None = None
+    derivative_of: str | None = None
+    dependencies: tuple[str, ...] | None = None
+    initial_dependencies: tuple[str, ...] | None = None
+
+    @property
+    def c_name(self) -> str:
+        """C identifier used for ``VR_<c_name>``."""
+        return re.sub(r"_+$", "", re.sub(r"\W+", "_", self.name))
+
+
+@dataclass
+class ModelSpec:
+    """Everything needed to assemble one source FMU.
+
+    Parameters
+    ----------
+    model_identifier
+        FMI model identifier (also the binary's and the ``.fmu`` file's name).
+    description
+        Model description text.
+    variables
+        All scalar variables, in the order of ``ModelVariables``.
+    sources
+        Model specific C files ``{file name: text}`` (e.g. ``model.c``); the
+        runtime adds ``fmi2Functions.c``, ``variables.c``, ``config.h``,
+        ``model.h`` and the FMI headers.
+    model_exchange
+        Offer the Model Exchange interface too (needs continuous states).
+    custom_do_step
+        The model implements ``doStep()`` (``HAS_DO_STEP``).
+    tolerance_variable
+        Name of the Real parameter holding the embedded solver's tolerance.
+    extra_config
+        Extra C text appended to ``config.h`` (e.g. a ``ModelUserData`` typedef).
+    default_experiment
+        ``DefaultExperiment`` attributes, e.g. ``{"stopTime": "5", "stepSize": "1e-3"}``.
+    generation_tool
+        Value of the ``generationTool`` attribute.
+    """
+
+    model_identifier: str
+    description: str
+    variables: list[Variable]
+    sources: dict[str, str]
+    model_exchange: bool = True
+    custom_do_step: bool = False
+    tolerance_variable: str | None = None
+    extra_config: str = ""
+    default_experiment: dict[str, str] = field(default_factory=dict)
+    generation_tool: str = "safecosim fmi_runtime"
+
+    def value_references(self) -> dict[str, int]:
+        """Map each variable name to its value reference (index within its type)."""
+        counters: dict[str, int] = {}
+        refs = {}
+        for v in self.variables:
+            refs[v.name] = counters.get(v.type, 0)
+            counters[v.type] = refs[v.name] + 1
+        return refs
+
+    def states(self) -> list[tuple[Variable, Variable]]:
+        """(state, derivative) pairs in continuous-state order."""
+        by_name = {v.name: v for v in self.variables}
+        return [(by_name[v.derivative_of], v) for v in self.variables if v.derivative_of]
+
+    def check(self) -> None:
+        """Raise ``ValueError`` on an inconsistent variable list."""
+        names = [v.name for v in self.variables]
+        if len(set(names)) != len(names):
+            raise ValueError("duplicate variable names")
+        c_names = [v.c_name for v in self.variables]
+        if len(set(c_names)) != len(c_names):
+            raise ValueError("variable names collide as C identifiers")
+        by_name = {v.name: v for v in self.variables}
+        for v in self.variables:
+            if v.derivative_of and v.derivative_of not in by_name:
+                raise ValueError(f"{v.name}: unknown state {v.derivative_of}")
+            for dep in (v.dependencies or ()) + (v.initial_dependencies or ()):
+                if dep not in by_name:
+                    raise ValueError(f"{v.name}: unknown dependency {dep}")
+        if self.tolerance_variable and self.tolerance_variable not in by_name:
+            raise ValueError(f"unknown tolerance variable {self.tolerance_variable}")
+        if self.model_exchange and self.custom_do_step:
+            raise ValueError("a model with a custom doStep cannot offer Model Exchange")
+
+
+def parse_unit(unit: str) -> dict[str, int] | None:
+    """SI base-unit exponents of a Modelica unit string, or ``None`` if unknown.
+
+    Examples: ``"m/s2"`` -> ``{"m": 1, "s": -2}``, ``"N.m"`` -> ``{"kg": 1, "m": 2, "s": -2}``.
+    """
+    exponents: dict[str, int] = {}
+    numerator, _, denominator = unit.partition("/")
+    if "/" in denominator:
+        return None
+    for part, sign in ((numerator, 1), (denominator, -1)):
+        if not part:
+            continue
+        for factor in part.split("."):
+            match = re.fullmatch(r"([A-Za-z]+|1)(-?\d+)?", factor)
+            if not match or match.group(1) not in _UNIT_SYMBOLS or match.group(1) == "g":
+                return None
+            power = sign * int(match.group(2) or 1)
+            for base, exp in _UNIT_SYMBOLS[match.group(1)].items():
+                exponents[base] = exponents.get(base, 0) + power * exp
+    return {k: e for k, e in exponents.items() if e}
+
+
+def _format_real(value: float) -> str:
+    return repr(float(value))
+
+
+def _format_start(v: Variable) -> str:
+    if v.type == "Boolean":
+        return "true" if v.start else "false"
+    if v.type == "Integer":
+        return str(int(v.start))
+    return _format_real(v.start)
+
+
+def _unknown(index: dict[str, int], v: Variable, deps: tuple[str, ...] | None) -> str:
+    text = f'    <Unknown index="{index[v.name]}"'
+    if deps is not None:
+        text += f' dependencies="{" ".join(str(index[d]) for d in deps)}"'
+    return text + "/>"
+
+
+def initial_unknowns(spec: ModelSpec) -> list[Variable]:
+    """Variables that FMI 2.0 requires in ``ModelStructure/InitialUnknowns``."""
+    result = []
+    states = {s.name for s, _ in spec.states()} | {d.name for _, d in spec.states()}
+    for v in spec.variables:
+        calculated = v.initial in ("approx", "calculated")
+        if (v.causality == "output" and calculated) or v.causality == "calculatedParameter":
+            result.append(v)
+        elif v.name in states and calculated:
+            result.append(v)
+    return result
+
+
+def render_model_description(spec: ModelSpec, guid: str) -> str:
+    """The ``modelDescription.xml`` text of ``spec``."""
+    spec.check()
+    refs = spec.value_references()
+    index = {v.name: i + 1 for i, v in enumerate(spec.variables)}
+    sources = [*RUNTIME_SOURCES, *sorted(n for n in spec.sources if n.endswith(".c"))]
+    files = "\n".join(f'      <File name="{name}"/>' for name in sources)
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        "<fmiModelDescription",
+        '  fmiVersion="2.0"',
+        f"  modelName={quoteattr(spec.model_identifier)}",
+        f"  guid={quoteattr(guid)}",
+        f"  description={quoteattr(spec.description)}",
+        f"  generationTool={quoteattr(spec.generation_tool)}",
+        '  variableNamingConvention="flat"',
+        '  numberOfEventIndicators="0">',
+    ]
+    common = (
+        f'modelIdentifier="{spec.model_identifier}" canNotUseMemoryManagementFunctions="true" '
+        'canGetAndSetFMUstate="true" canSerializeFMUstate="true"'
+    )
+    if spec.model_exchange:
+        lines += [
+            f"  <ModelExchange {common}>",
+            "    <SourceFiles>",
+            files,
+            "    </SourceFiles>",
+            "  </ModelExchange>",
+        ]
+    lines += [
+        f'  <CoSimulation {common} canHandleVariableCommunicationStepSize="true">',
+        "    <SourceFiles>",
+        files,
+        "    </SourceFiles>",
+        "  </CoSimulation>",
+    ]
+    units = sorted({v.unit for v in spec.variables if v.unit})
+    if units:
+        lines.append("  <UnitDefinitions>")
+        for unit in units:
+            base = parse_unit(unit)
+            if base is None:
+                lines.append(f"    <Unit name={quoteattr(unit)}/>")
+            else:
+                attrs = "".join(f' {k}="{base[k]}"' for k in _BASE_UNITS if k in base)
+                lines.append(f"    <Unit name={quoteattr(unit)}><BaseUnit{attrs}/></Unit>")
+        lines.append("  </UnitDefinitions>")
+    lines.append("  <LogCategories>")
+    for name, text in LOG_CATEGORIES.items():
+        lines.append(f'    <Category name="{name}" description={quoteattr(text)}/>')
+    lines.append("  </LogCategories>")
+    if spec.default_experiment:
+        attrs = " ".join(f'{k}="{val}"' for k, val in spec.default_experiment.items())
+        lines.append(f"  <DefaultExperiment {attrs}/>")
+    lines.append("  <ModelVariables>")
+    for v in spec.variables:
+        attrs = [
+            f"name={quoteattr(v.name)}",
+            f'valueReference="{refs[v.name]}"',
+            f'causality="{v.causality}"',
+            f'variability="{v.variability}"',
+        ]
+        if v.initial:
+            attrs.append(f'initial="{v.initial}"')
+        if v.description:
+            attrs.append(f"description={quoteattr(v.description)}")
+        type_attrs = []
+        if v.start is not None:
+            type_attrs.append(f'start="{_format_start(v)}"')
+        if v.unit:
+            type_attrs.append(f"unit={quoteattr(v.unit)}")
+        if v.min is not None and math.isfinite(v.min):
+            type_attrs.append(f'min="{_format_real(v.min)}"')
+        if v.max is not None and math.isfinite(v.max):
+            type_attrs.append(f'max="{_format_real(v.max)}"')
+        if v.derivative_of:
+            type_attrs.append(f'derivative="{index[v.derivative_of]}"')
+        lines.append(f"    <ScalarVariable {' '.join(attrs)}>")
+        lines.append(f"      <{v.type} {' '.join(type_attrs)}/>".replace(" />", "/>"))
+        lines.append("    </ScalarVariable>")
+    lines.append("  </ModelVariables>")
+    lines.append("  <ModelStructure>")
+    outputs = [v for v in spec.variables if v.causality == "output"]
+    if outputs:
+        lines.append("    <Outputs>")
+        lines += ["  " + _unknown(index, v, v.dependencies) for v in outputs]
+        lines.append("    </Outputs>")
+    if spec.states():
+        lines.append("    <Derivatives>")
+        lines += ["  " + _unknown(index, d, d.dependencies) for _, d in spec.states()]
+        lines.append("    </Derivatives>")
+    unknowns = initial_unknowns(spec)
+    if unknowns:
+        lines.append("    <InitialUnknowns>")
+        lines += ["  " + _unknown(index, v, v.initial_dependencies) for v in unknowns]
+        lines.append("    </InitialUnknowns>")
+    lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
+    return "\n".join(lines)
+
+
+def render_config_header(spec: ModelSpec, guid: str) -> str:
+    """The ``config.h`` of ``spec`` (sizes, flags and ``VR_<name>`` macros)."""
+    spec.check()
+    refs = spec.value_references()
+    count = {t: sum(v.type == t for v in spec.variables) for t in ("Real", "Integer", "Boolean")}
+    lines = [
+        "/* Generated by fmi_runtime.description -- do not edit. */",
+        "#ifndef FMI_RUNTIME_CONFIG_H",
+        "#define FMI_RUNTIME_CONFIG_H",
+        "",
+        f'#define MODEL_IDENTIFIER "{spec.model_identifier}"',
+        f'#define MODEL_GUID "{guid}"',
+        f"#define N_REALS {count['Real']}",
+        f"#define N_INTEGERS {count['Integer']}",
+        f"#define N_BOOLEANS {count['Boolean']}",
+        f"#define NX {len(spec.states())}",
+        f"#define HAS_MODEL_EXCHANGE {int(spec.model_exchange)}",
+        f"#define HAS_DO_STEP {int(spec.custom_do_step)}",
+        "",
+    ]
+    for v in spec.variables:
+        lines.append(f"#define VR_{v.c_name} {refs[v.name]} /* {v.type} {v.name} */")
+    if spec.tolerance_variable:
+        c_name = next(v.c_name for v in spec.variables if v.name == spec.tolerance_variable)
+        lines.append(f"#define VR_INTEGRATOR_TOLERANCE VR_{c_name}")
+    if spec.extra_config:
+        lines += ["", spec.extra_config]
+    lines += ["", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _c_bound(value: float | None, default: str) -> str:
+    if value is None or math.isinf(value):
+        return default if value is None else ("HUGE_VAL" if value > 0 else "-HUGE_VAL")
+    return _format_real(value)
+
+
+def render_variables_c(spec: ModelSpec) -> str:
+    """The ``variables.c`` of ``spec``: the runtime's variable tables."""
+    spec.check()
+    refs = spec.value_references()
+    lines = [
+        "/* Generated by fmi_runtime.description -- do not edit. */",
+        "#include <math.h>",
+        '#include "model.h"',
+        "",
+    ]
+    for vtype, table in (
+        ("Real", "modelRealVariables"),
+        ("Integer", "modelIntegerVariables"),
+        ("Boolean", "modelBooleanVariables"),
+    ):
+        rows = []
+        for v in spec.variables:
+            if v.type != vtype:
+                continue
+            rows.append(
+                f'    {{"{v.name}", {_C_ENUM["causality"][v.causality]}, '
+                f"{_C_ENUM['variability'][v.variability]}, {_C_ENUM['initial'][v.initial]}, "
+                f"{_c_bound(v.min, '-HUGE_VAL')}, {_c_bound(v.max, 'HUGE_VAL')}}}, "
+                f"/* {refs[v.name]} */"
+            )
+        if not rows:
+            rows = ['    {"", CAUSALITY_LOCAL, VARIABILITY_CONSTANT, INITIAL_NONE, 0, 0}']
+        lines += [f"const VariableInfo {table}[] = {{", *rows, "};", ""]
+    states = spec.states()
+    state_refs = ", ".join(f"VR_{s.c_name}" for s, _ in states) or "0"
+    der_refs = ", ".join(f"VR_{d.c_name}" for _, d in states) or "0"
+    lines += [
+        f"const fmi2ValueReference modelStateVRs[] = {{{state_refs}}};",
+        f"const fmi2ValueReference modelDerivativeVRs[] = {{{der_refs}}};",
+        "",
+    ]
+    return "\n".join(lines)

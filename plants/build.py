@@ -1,0 +1,33 @@
+"""Build the plant FMUs from the Modelica files of this package."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from fmi_runtime.build import build_fmu
+from fmi_runtime.description import ModelSpec
+from plants.codegen import model_spec
+from plants.modelica import load
+
+#: The plant models, by model identifier.
+PLANT_FILES = {
+    "ForceUnicycle": Path(__file__).parent / "ForceUnicycle.mo",
+    "DynamicUnicycle": Path(__file__).parent / "DynamicUnicycle.mo",
+}
+
+
+def plant_spec(name: str) -> ModelSpec:
+    """The :class:`~fmi_runtime.ModelSpec` of plant ``name``."""
+    return model_spec(load(PLANT_FILES[name]))
+
+
+def build_plants(out_dir: str | os.PathLike | None = None, force: bool = False) -> dict[str, Path]:
+    """Build (or reuse up-to-date) ``ForceUnicycle.fmu`` and ``DynamicUnicycle.fmu``.
+
+    Returns
+    -------
+    dict
+        ``{model identifier: path of the .fmu}``.
+    """
+    return {name: build_fmu(plant_spec(name), out_dir, force) for name in PLANT_FILES}
