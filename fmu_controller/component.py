@@ -1,0 +1,205 @@
+"""The paper's controllers as a fixed-rate sampled-data component with an FMU-style
+interface (the Python twin of ``SafetyController.fmu``; docs/controller-fmu.md).
+
+Timing semantics
+----------------
+Sample instants are t_k = t_start + k Ts. A sample is taken at the first communication
+point t with t >= t_k - SAMPLE_TOL Ts: the inputs set at t are the measured state y_k,
+the controller computes u_k = K(y_k), and the outputs at t (read after setting the
+inputs, before ``do_step``) are the held value u_{k-d}, d = ``delay_samples``
+(u = 0 while k < d). With d = 0 the outputs depend on the inputs at sample points
+(direct feedthrough), so a master that sets inputs, reads outputs, then steps adds no
+delay. The held value stays until the next sample (zero-order hold); ``do_step(t, h)``
+commits the sample taken at t and advances the time to t + h. A communication step may
+be shorter than Ts, not longer.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from fmu_controller.controllers import MODES, STATE_NAMES, Controller, ControlOutput
+from fmu_controller.params import EXAMPLE1, ControllerParams
+
+SAMPLE_TOL = 1e-6  # relative to Ts
+INPUT_NAMES = STATE_NAMES
+OUTPUT_NAMES = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "active_set", "safe")
+
+
+@dataclass
+class _ComponentState:
+    time: float
+    next_sample: int  # index k of the next sample instant
+    inputs: list[float]
+    held: list[tuple[float, float]]  # u_{k-d-1} .. u_{k-1} (at most d + 1), newest last
+    last: ControlOutput | None  # evaluation at the last sample
+    pending: ControlOutput | None = None  # evaluation at the current point, if a sample
+    warnings: list[str] = field(default_factory=list)
+
+
+class SampledController:
+    """A zero-order-hold, fixed-rate controller with an FMU-style life cycle.
+
+    Parameters
+    ----------
+    params : ControllerParams
+    mode : {"nominal", "pmn", "qp"}
+    Ts : float
+        Sample period (s), > 0.
+    delay_samples : int
+        Computation delay d >= 0: u computed at t_k is applied from t_{k+d}.
+    solver : {"closed_form", "proxsuite"}
+
+    Raises
+    ------
+    ValueError
+        On a bad mode, Ts or delay_samples, naming it and the allowed range.
+    """
+
+    def __init__(
+        self,
+        params: ControllerParams = EXAMPLE1,
+        mode: str = "qp",
+        Ts: float = 1e-3,
+        delay_samples: int = 0,
+        solver: str = "closed_form",
+    ) -> None:
+        if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
+            raise ValueError(f"parameter Ts (sample period) must be finite and > 0, got {Ts!r}")
+        if isinstance(delay_samples, bool) or not isinstance(delay_samples, int):
+            raise ValueError(
+                f"parameter delay_samples must be an integer >= 0, got {delay_samples!r}"
+            )
+        if delay_samples < 0:
+            raise ValueError(f"parameter delay_samples must be >= 0, got {delay_samples}")
+        if mode not in MODES:
+            raise ValueError(f"parameter mode must be one of {MODES}, got {mode!r}")
+        self.params = params
+        self.mode = mode
+        self.Ts = float(Ts)
+        self.delay_samples = delay_samples
+        self.controller = Controller(params, mode, solver)
+        self.start_time = 0.0
+        self._s: _ComponentState | None = None
+
+    # -- life cycle ---------------------------------------------------------------
+    def initialize(self, start_time: float = 0.0, inputs: Sequence[float] | None = None) -> None:
+        """Enter and exit initialization: the first sample instant is ``start_time``."""
+        self.start_time = float(start_time)
+        self._s = _ComponentState(
+            time=self.start_time,
+            next_sample=0,
+            inputs=[math.nan] * len(INPUT_NAMES),
+            held=[],
+            last=None,
+        )
+        if inputs is not None:
+            self.set_inputs(inputs)
+
+    def reset(self) -> None:
+        """Back to the instantiated state (fmi2Reset)."""
+        self._s = None
+
+    def get_state(self) -> _ComponentState:
+        """A copy of the complete internal state (fmi2GetFMUstate)."""
+        return copy.deepcopy(self._state())
+
+    def set_state(self, state: _ComponentState) -> None:
+        """Restore a state from ``get_state`` (fmi2SetFMUstate)."""
+        self._s = copy.deepcopy(state)
+
+    # -- inputs and outputs ---------------------------------------------------------
+    def set_inputs(self, values: Sequence[float] | Mapping[str, float]) -> None:
+        """Set the measured state (x, y, theta, v, omega); non-finite values are refused."""
+        s = self._state()
+        if isinstance(values, Mapping):
+            unknown = set(values) - set(INPUT_NAMES)
+            if unknown:
+                raise ValueError(f"unknown input(s) {sorted(unknown)}; inputs are {INPUT_NAMES}")
+            items = list(values.items())
+        else:
+            if len(values) != len(INPUT_NAMES):
+                raise ValueError(f"expected {len(INPUT_NAMES)} inputs {INPUT_NAMES}")
+            items = list(zip(INPUT_NAMES, values, strict=True))
+        for name, value in items:
+            if not math.isfinite(float(value)):
+                raise ValueError(f"input {name} must be finite, got {value!r}")
+        for name, value in items:
+            s.inputs[INPUT_NAMES.index(name)] = float(value)
+        s.pending = None
+
+    def outputs(self) -> dict[str, float]:
+        """u1, u2 (held, delayed) and the diagnostics of the last sample, at the current
+        communication point; evaluates the controller if this point is a sample."""
+        s = self._state()
+        if self._sample_due() and s.pending is None:
+            s.pending = self._evaluate(s)
+        diag = s.pending or s.last
+        u1, u2 = self._held_now()
+        out = {"u1": u1, "u2": u2}
+        if diag is None:
+            out.update(h=math.nan, B=math.nan, V=math.nan, delta1=0.0, delta2=0.0,
+                       active_set=0, safe=True)  # fmt: skip
+        else:
+            out.update(h=diag.h, B=diag.B, V=diag.V, delta1=diag.delta1, delta2=diag.delta2,
+                       active_set=diag.active_set, safe=diag.safe)  # fmt: skip
+        return out
+
+    def do_step(self, t: float, h: float) -> None:
+        """Advance from communication point t to t + h (commits a sample due at t)."""
+        s = self._state()
+        if not (math.isfinite(h) and h > 0):
+            raise ValueError(f"communication step h must be finite and > 0, got {h!r}")
+        if h > self.Ts * (1 + SAMPLE_TOL):
+            raise ValueError(
+                f"communication step h = {h:g} s exceeds the sample period Ts = {self.Ts:g} s"
+            )
+        if abs(t - s.time) > 1e-9 * max(1.0, abs(t)):
+            raise ValueError(f"do_step at t = {t!r} but the component is at t = {s.time!r}")
+        if self._sample_due():
+            sample = s.pending or self._evaluate(s)
+            s.held.append((sample.u1, sample.u2))
+            del s.held[: -(self.delay_samples + 1)]
+            s.last = sample
+            s.next_sample += 1
+        s.pending = None
+        s.time = t + h
+
+    @property
+    def time(self) -> float:
+        return self._state().time
+
+    # -- internals --------------------------------------------------------------------
+    def _state(self) -> _ComponentState:
+        if self._s is None:
+            raise RuntimeError("SampledController is not initialized: call initialize() first")
+        return self._s
+
+    def sample_time(self, k: int) -> float:
+        """t_k = t_start + k Ts."""
+        return self.start_time + k * self.Ts
+
+    def _sample_due(self) -> bool:
+        s = self._state()
+        return s.time >= self.sample_time(s.next_sample) - SAMPLE_TOL * self.Ts
+
+    def _evaluate(self, s: _ComponentState) -> ControlOutput:
+        if any(math.isnan(v) for v in s.inputs):
+            missing = [n for n, v in zip(INPUT_NAMES, s.inputs, strict=True) if math.isnan(v)]
+            raise ValueError(f"inputs {missing} were never set before the sample at t = {s.time:g}")
+        return self.controller(s.inputs)
+
+    def _held_now(self) -> tuple[float, float]:
+        """The held value u_{j-d} of the hold interval [t_j, t_{j+1}) containing now.
+
+        With k the next sample index, held[-i] = u_{k-i}. At a due sample j = k;
+        between samples j = k - 1. Before the first delayed value exists, u = 0.
+        """
+        s = self._state()
+        back = self.delay_samples + (0 if self._sample_due() else 1)  # k - (j - d)
+        if back == 0:
+            return (s.pending.u1, s.pending.u2)
+        return s.held[-back] if len(s.held) >= back else (0.0, 0.0)
