@@ -1,0 +1,272 @@
+/*
+ * fmu_host.c -- a minimal FMI 2.0 Co-Simulation host written in C (no Python).
+ *
+ * It dlopens FMU binaries, drives them through fmi2Instantiate / SetupExperiment
+ * / Enter- and ExitInitializationMode / DoStep / GetReal / Terminate with a
+ * logger on stderr, and prints CSV on stdout.
+ *
+ * Build:  gcc -O2 -o fmu_host fmu_host.c -ldl -lm  (-I<dir with fmi2Functions.h>)
+ *
+ * Usage:
+ *   fmu_host --plant SO GUID RESOURCE_URI [--controller SO GUID RESOURCE_URI]
+ *            [--step H] [--stop T] [--every K] [--bench N]
+ *            [--set-plant VR=VALUE]...       Real set before initialization
+ *            [--set-controller VR=VALUE]...  (parameters, start values)
+ *            [--input VR=VALUE]...           constant plant input (single mode)
+ *            [--c2p CVR:PVR]...              controller output -> plant input
+ *            [--p2c PVR:CVR]...              plant output -> controller input
+ *            [--out NAME=VR]...              plant Real printed as a CSV column
+ *            [--cout NAME=VR]...             controller Real printed as a column
+ *
+ * Single mode (no --controller): the plant runs with constant inputs.
+ * Closed-loop mode: at each communication point t_k the plant outputs are
+ * passed to the controller, the controller does its step (t_k, h), its outputs
+ * are passed to the plant, and the plant does its step (Gauss-Seidel order).
+ * --bench N: instead of the CSV, time N plant round trips (set inputs, doStep,
+ * get outputs) and print "median_ns=<median> n=<N>".
+ * Exit status: 0 on success, 2 if a call failed (details on stderr), 1 on
+ * usage errors.
+ */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "fmi2Functions.h"
+
+#define MAX_ITEMS 64
+
+typedef struct {
+    void *lib;
+    fmi2Component c;
+    fmi2InstantiateTYPE *instantiate;
+    fmi2FreeInstanceTYPE *freeInstance;
+    fmi2SetupExperimentTYPE *setupExperiment;
+    fmi2EnterInitializationModeTYPE *enterInit;
+    fmi2ExitInitializationModeTYPE *exitInit;
+    fmi2TerminateTYPE *terminate;
+    fmi2DoStepTYPE *doStep;
+    fmi2GetRealTYPE *getReal;
+    fmi2SetRealTYPE *setReal;
+} Fmu;
+
+typedef struct { fmi2ValueReference vr; double value; } Assignment;
+typedef struct { fmi2ValueReference from, to; } Link;
+typedef struct { const char *name; fmi2ValueReference vr; } Column;
+
+static void logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
+                   fmi2String category, fmi2String message, ...) {
+    static const char *names[] = {"OK", "Warning", "Discard", "Error", "Fatal", "Pending"};
+    va_list args;
+    (void)env;
+    fprintf(stderr, "[%s] %s %s: ", status <= fmi2Pending ? names[status] : "?",
+            instanceName ? instanceName : "?", category ? category : "");
+    va_start(args, message);
+    vfprintf(stderr, message, args);
+    va_end(args);
+    fputc('\n', stderr);
+}
+
+static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
+
+static void *symbol(void *lib, const char *name) {
+    void *p = dlsym(lib, name);
+    if (!p) {
+        fprintf(stderr, "fmu_host: missing symbol %s\n", name);
+        exit(2);
+    }
+    return p;
+}
+
+static void load(Fmu *f, const char *so) {
+    f->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
+    if (!f->lib) {
+        fprintf(stderr, "fmu_host: cannot load %s: %s\n", so, dlerror());
+        exit(2);
+    }
+    f->instantiate = (fmi2InstantiateTYPE *)symbol(f->lib, "fmi2Instantiate");
+    f->freeInstance = (fmi2FreeInstanceTYPE *)symbol(f->lib, "fmi2FreeInstance");
+    f->setupExperiment = (fmi2SetupExperimentTYPE *)symbol(f->lib, "fmi2SetupExperiment");
+    f->enterInit = (fmi2EnterInitializationModeTYPE *)symbol(f->lib, "fmi2EnterInitializationMode");
+    f->exitInit = (fmi2ExitInitializationModeTYPE *)symbol(f->lib, "fmi2ExitInitializationMode");
+    f->terminate = (fmi2TerminateTYPE *)symbol(f->lib, "fmi2Terminate");
+    f->doStep = (fmi2DoStepTYPE *)symbol(f->lib, "fmi2DoStep");
+    f->getReal = (fmi2GetRealTYPE *)symbol(f->lib, "fmi2GetReal");
+    f->setReal = (fmi2SetRealTYPE *)symbol(f->lib, "fmi2SetReal");
+}
+
+static void check(fmi2Status status, const char *what) {
+    if (status > fmi2Warning) {
+        fprintf(stderr, "fmu_host: %s failed with status %d\n", what, (int)status);
+        exit(2);
+    }
+}
+
+static void setAll(Fmu *f, const Assignment *a, int n, const char *what) {
+    for (int k = 0; k < n; k++) check(f->setReal(f->c, &a[k].vr, 1, &a[k].value), what);
+}
+
+static void start(Fmu *f, const char *name, const char *guid, const char *resources,
+                  const Assignment *sets, int nsets) {
+    f->c = f->instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False,
+                          fmi2False);
+    if (!f->c) {
+        fprintf(stderr, "fmu_host: fmi2Instantiate returned NULL for %s\n", name);
+        exit(2);
+    }
+    check(f->setupExperiment(f->c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
+    setAll(f, sets, nsets, "fmi2SetReal (start values)");
+    check(f->enterInit(f->c), "fmi2EnterInitializationMode");
+    check(f->exitInit(f->c), "fmi2ExitInitializationMode");
+}
+
+/* Copy each link's source Real of `from` into its target of `to`. */
+static void transfer(Fmu *from, Fmu *to, const Link *links, int n) {
+    for (int k = 0; k < n; k++) {
+        double value;
+        check(from->getReal(from->c, &links[k].from, 1, &value), "fmi2GetReal (link)");
+        check(to->setReal(to->c, &links[k].to, 1, &value), "fmi2SetReal (link)");
+    }
+}
+
+static void printRow(double t, Fmu *p, const Column *out, int nout, Fmu *c, const Column *cout,
+                     int ncout) {
+    double value;
+    printf("%.17g", t);
+    for (int k = 0; k < nout; k++) {
+        check(p->getReal(p->c, &out[k].vr, 1, &value), "fmi2GetReal (output)");
+        printf(",%.17g", value);
+    }
+    for (int k = 0; k < ncout; k++) {
+        check(c->getReal(c->c, &cout[k].vr, 1, &value), "fmi2GetReal (controller output)");
+        printf(",%.17g", value);
+    }
+    printf("\n");
+}
+
+static int compareDouble(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static void usage(void) {
+    fprintf(stderr, "usage: fmu_host --plant SO GUID URI [--controller SO GUID URI] [--step H] "
+                    "[--stop T] [--every K] [--bench N] [--set-plant VR=V] "
+                    "[--set-controller VR=V] [--input VR=V] [--c2p CVR:PVR] [--p2c PVR:CVR] "
+                    "[--out NAME=VR] [--cout NAME=VR]\n");
+    exit(1);
+}
+
+static void parseAssignment(const char *s, Assignment *a) {
+    unsigned vr;
+    if (sscanf(s, "%u=%lf", &vr, &a->value) != 2) usage();
+    a->vr = vr;
+}
+
+static void parseLink(const char *s, Link *l) {
+    unsigned from, to;
+    if (sscanf(s, "%u:%u", &from, &to) != 2) usage();
+    l->from = from;
+    l->to = to;
+}
+
+static void parseColumn(char *s, Column *c) {
+    char *eq = strchr(s, '=');
+    if (!eq) usage();
+    *eq = '\0';
+    c->name = s;
+    c->vr = (fmi2ValueReference)strtoul(eq + 1, NULL, 10);
+}
+
+int main(int argc, char **argv) {
+    const char *pso = NULL, *pguid = NULL, *puri = NULL, *cso = NULL, *cguid = NULL, *curi = NULL;
+    double h = 1e-3, stop = 1.0;
+    long every = 1, bench = 0;
+    Assignment psets[MAX_ITEMS], csets[MAX_ITEMS], inputs[MAX_ITEMS];
+    Link c2p[MAX_ITEMS], p2c[MAX_ITEMS];
+    Column out[MAX_ITEMS], cout[MAX_ITEMS];
+    int npsets = 0, ncsets = 0, ninputs = 0, nc2p = 0, np2c = 0, nout = 0, ncout = 0;
+    Fmu plant = {0}, controller = {0};
+
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        int more = argc - i - 1;
+#define NEED(n) if (more < (n)) usage()
+#define ADD(arr, n) if ((n) >= MAX_ITEMS) usage(); else
+        if (!strcmp(a, "--plant")) { NEED(3); pso = argv[++i]; pguid = argv[++i]; puri = argv[++i]; }
+        else if (!strcmp(a, "--controller")) { NEED(3); cso = argv[++i]; cguid = argv[++i]; curi = argv[++i]; }
+        else if (!strcmp(a, "--step")) { NEED(1); h = atof(argv[++i]); }
+        else if (!strcmp(a, "--stop")) { NEED(1); stop = atof(argv[++i]); }
+        else if (!strcmp(a, "--every")) { NEED(1); every = atol(argv[++i]); }
+        else if (!strcmp(a, "--bench")) { NEED(1); bench = atol(argv[++i]); }
+        else if (!strcmp(a, "--set-plant")) { NEED(1); ADD(psets, npsets) parseAssignment(argv[++i], &psets[npsets++]); }
+        else if (!strcmp(a, "--set-controller")) { NEED(1); ADD(csets, ncsets) parseAssignment(argv[++i], &csets[ncsets++]); }
+        else if (!strcmp(a, "--input")) { NEED(1); ADD(inputs, ninputs) parseAssignment(argv[++i], &inputs[ninputs++]); }
+        else if (!strcmp(a, "--c2p")) { NEED(1); ADD(c2p, nc2p) parseLink(argv[++i], &c2p[nc2p++]); }
+        else if (!strcmp(a, "--p2c")) { NEED(1); ADD(p2c, np2c) parseLink(argv[++i], &p2c[np2c++]); }
+        else if (!strcmp(a, "--out")) { NEED(1); ADD(out, nout) parseColumn(argv[++i], &out[nout++]); }
+        else if (!strcmp(a, "--cout")) { NEED(1); ADD(cout, ncout) parseColumn(argv[++i], &cout[ncout++]); }
+        else usage();
+    }
+    if (!pso || !(h > 0) || every < 1) usage();
+
+    load(&plant, pso);
+    start(&plant, "plant", pguid, puri, psets, npsets);
+    if (cso) {
+        load(&controller, cso);
+        start(&controller, "controller", cguid, curi, csets, ncsets);
+    }
+
+    if (bench > 0) {
+        double *samples = (double *)malloc(sizeof(double) * (size_t)bench);
+        fmi2ValueReference ovr[MAX_ITEMS];
+        double ovalue[MAX_ITEMS], t = 0.0;
+        for (int k = 0; k < nout; k++) ovr[k] = out[k].vr;
+        for (long n = 0; n < bench; n++) {
+            double t0 = now();
+            setAll(&plant, inputs, ninputs, "fmi2SetReal (input)");
+            check(plant.doStep(plant.c, t, h, fmi2True), "fmi2DoStep");
+            check(plant.getReal(plant.c, ovr, (size_t)nout, ovalue), "fmi2GetReal");
+            samples[n] = now() - t0;
+            t += h;
+        }
+        qsort(samples, (size_t)bench, sizeof(double), compareDouble);
+        printf("median_ns=%.1f n=%ld\n", 1e9 * samples[bench / 2], bench);
+        free(samples);
+    } else {
+        long steps = (long)(stop / h + 0.5);
+        printf("time");
+        for (int k = 0; k < nout; k++) printf(",%s", out[k].name);
+        for (int k = 0; k < ncout; k++) printf(",%s", cout[k].name);
+        printf("\n");
+        setAll(&plant, inputs, ninputs, "fmi2SetReal (input)");
+        printRow(0.0, &plant, out, nout, &controller, cout, cso ? ncout : 0);
+        for (long n = 0; n < steps; n++) {
+            double t = n * h;
+            if (cso) {
+                transfer(&plant, &controller, p2c, np2c);
+                check(controller.doStep(controller.c, t, h, fmi2True), "fmi2DoStep (controller)");
+                transfer(&controller, &plant, c2p, nc2p);
+            }
+            check(plant.doStep(plant.c, t, h, fmi2True), "fmi2DoStep (plant)");
+            if ((n + 1) % every == 0 || n + 1 == steps)
+                printRow((n + 1) * h, &plant, out, nout, &controller, cout, cso ? ncout : 0);
+        }
+    }
+
+    check(plant.terminate(plant.c), "fmi2Terminate");
+    plant.freeInstance(plant.c);
+    if (cso) {
+        check(controller.terminate(controller.c), "fmi2Terminate (controller)");
+        controller.freeInstance(controller.c);
+    }
+    return 0;
+}
