@@ -1,0 +1,155 @@
+"""Summary metrics of one closed-loop run, from sampled arrays only.
+
+The functions here know nothing about how the data was produced (continuous reference,
+sampled-data co-simulation, measured logs): they take time, state, input and h samples.
+Crossing times are interpolated linearly between the two samples that bracket them.
+
+Thresholds (module constants, all overridable by keyword):
+
+- ``RHO_CONVERGED = 1e-3`` m: ``converged`` means rho < 1e-3 at the last sample;
+- ``RHO_SETTLE = 1e-2`` m: ``t_rho_001`` is the first time rho < 0.01;
+- ``REST_SPEED = 1e-2`` (m/s and rad/s) and ``RHO_STUCK = 5e-2`` m:
+  ``undesirable_equilibrium`` means the run ends at rest, |v| < 0.01 and |omega| < 0.01
+  at the last sample, while rho >= 0.05, i.e. stuck (or creeping) away from the origin.
+  The gamma-m QP can do this because it puts safety before stability (paper, after
+  Proposition 5).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from fmu_controller.params import ControllerParams
+
+RHO_CONVERGED = 1e-3
+RHO_SETTLE = 1e-2
+REST_SPEED = 1e-2
+RHO_STUCK = 5e-2
+
+SUMMARY_KEYS = (
+    "min_h",
+    "violated",
+    "t_violation",
+    "converged",
+    "final_rho",
+    "t_rho_001",
+    "max_abs_u1",
+    "max_abs_u2",
+    "undesirable_equilibrium",
+    "final_h",
+    "final_v",
+    "final_omega",
+    "stop_time",
+)
+
+
+def first_crossing(t: ArrayLike, g: ArrayLike, level: float = 0.0) -> float | None:
+    """First time at which the samples g reach ``level`` from above (g <= level).
+
+    Linear interpolation between the last sample above and the first sample at or below
+    the level; ``t[0]`` if the first sample is already at or below it.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Increasing sample times.
+    g : array_like, shape (n,)
+        Samples of the signal.
+    level : float
+
+    Returns
+    -------
+    float or None
+        The crossing time, or None if g > level at every sample.
+    """
+    t = np.asarray(t, dtype=float)
+    d = np.asarray(g, dtype=float) - level
+    below = np.flatnonzero(~(d > 0.0))  # NaN counts as a crossing
+    if below.size == 0:
+        return None
+    i = int(below[0])
+    if i == 0:
+        return float(t[0])
+    d0, d1 = d[i - 1], d[i]
+    if not np.isfinite(d1) or d0 == d1:
+        return float(t[i])
+    return float(t[i - 1] + (t[i] - t[i - 1]) * d0 / (d0 - d1))
+
+
+def summarize(
+    t: ArrayLike,
+    states: ArrayLike,
+    u: ArrayLike,
+    h: ArrayLike | None = None,
+    params: ControllerParams | None = None,
+    *,
+    rho_converged: float = RHO_CONVERGED,
+    rho_settle: float = RHO_SETTLE,
+    rest_speed: float = REST_SPEED,
+    rho_stuck: float = RHO_STUCK,
+) -> dict[str, Any]:
+    """Safety and convergence summary of one run.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Increasing sample times (s).
+    states : array_like, shape (n, 5)
+        (x, y, theta, v, omega) at the sample times.
+    u : array_like, shape (n, 2)
+        (u1, u2) at the sample times.
+    h : array_like, shape (n,), optional
+        Safe-set function at the samples; computed from ``params`` if None.
+    params : ControllerParams, optional
+        Needed only when ``h`` is None.
+    rho_converged, rho_settle, rest_speed, rho_stuck : float
+        Thresholds, see the module docstring.
+
+    Returns
+    -------
+    dict
+        JSON-serializable; keys ``SUMMARY_KEYS``: ``min_h``, ``violated`` (h <= 0 at
+        some sample), ``t_violation`` (first h <= 0, interpolated, or None),
+        ``converged`` (rho < rho_converged at the last sample), ``final_rho``,
+        ``t_rho_001`` (first rho < rho_settle, interpolated, or None), ``max_abs_u1``,
+        ``max_abs_u2``, ``undesirable_equilibrium``, ``final_h``, ``final_v``,
+        ``final_omega`` and ``stop_time`` (the last sample time).
+    """
+    t = np.asarray(t, dtype=float)
+    states = np.asarray(states, dtype=float)
+    u = np.asarray(u, dtype=float)
+    n = t.shape[0]
+    if t.ndim != 1 or n == 0 or states.shape != (n, 5) or u.shape != (n, 2):
+        raise ValueError(
+            f"expected t (n,), states (n, 5), u (n, 2); got {t.shape}, {states.shape}, {u.shape}"
+        )
+    if h is None:
+        if params is None:
+            raise ValueError("summarize needs h or params")
+        h = params.h(states[:, 0], states[:, 1])
+    h = np.asarray(h, dtype=float)
+    if h.shape != (n,):
+        raise ValueError(f"expected h of shape ({n},), got {h.shape}")
+    rho = np.hypot(states[:, 0], states[:, 1])
+    t_violation = first_crossing(t, h, 0.0)
+    final_rho = float(rho[-1])
+    v_end, omega_end = float(states[-1, 3]), float(states[-1, 4])
+    at_rest = abs(v_end) < rest_speed and abs(omega_end) < rest_speed
+    return {
+        "min_h": float(np.min(h)),
+        "violated": t_violation is not None,
+        "t_violation": t_violation,
+        "converged": bool(final_rho < rho_converged),
+        "final_rho": final_rho,
+        "t_rho_001": first_crossing(t, rho, rho_settle),
+        "max_abs_u1": float(np.max(np.abs(u[:, 0]))),
+        "max_abs_u2": float(np.max(np.abs(u[:, 1]))),
+        "undesirable_equilibrium": bool(at_rest and final_rho >= rho_stuck),
+        "final_h": float(h[-1]),
+        "final_v": v_end,
+        "final_omega": omega_end,
+        "stop_time": float(t[-1]),
+    }
