@@ -1,0 +1,26 @@
+"""Shared pytest fixtures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FMU_DIR = ROOT / "build" / "fmus"
+
+
+@pytest.fixture(scope="session")
+def plant_fmus() -> dict[str, Path]:
+    """``{name: .fmu path}`` of the plant FMUs, built once (reused when up to date)."""
+    from plants import build_plants
+
+    return build_plants(FMU_DIR)
+
+
+@pytest.fixture(scope="session")
+def fmus() -> dict[str, Path]:
+    """``{name: .fmu path}`` of every FMU of the project (see fmi_runtime.build.ensure_fmus)."""
+    from fmi_runtime.build import ensure_fmus
+
+    return ensure_fmus(FMU_DIR)

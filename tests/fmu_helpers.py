@@ -1,0 +1,111 @@
+"""Helpers for driving the plant FMUs through fmpy in tests and benchmarks."""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Mapping
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, fmi2, read_model_description
+from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from scipy.integrate import solve_ivp
+
+STATES = ("x", "y", "theta", "v", "omega")
+
+
+@cache
+def unpacked(fmu: Path) -> tuple[object, str]:
+    """(model description, unzip directory) of an FMU, extracted once per process."""
+    md = read_model_description(fmu)
+    directory = extract(fmu, tempfile.mkdtemp(prefix=f"{fmu.stem}-"))
+    return md, directory
+
+
+def value_refs(fmu: Path) -> dict[str, int]:
+    """``{variable name: value reference}``."""
+    md, _ = unpacked(fmu)
+    return {v.name: v.valueReference for v in md.modelVariables}
+
+
+class Log:
+    """Collects FMU log messages as ``(status, category, message)``."""
+
+    def __init__(self) -> None:
+        self.messages: list[tuple[int, str, str]] = []
+
+        def logger(env, instance, status, category, message):  # noqa: ARG001
+            self.messages.append((status, category.decode(), message.decode()))
+
+        self.callback = fmi2CallbackLoggerTYPE(logger)
+
+    def callbacks(self) -> fmi2CallbackFunctions:
+        cb = fmi2CallbackFunctions()
+        cb.logger = self.callback
+        cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+        cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+        return cb
+
+    def errors(self) -> list[str]:
+        return [m for s, _, m in self.messages if s >= 3]
+
+
+def instantiate(fmu: Path, kind: str = "CoSimulation", log: Log | None = None):
+    """A fresh, instantiated ``FMU2Slave`` / ``FMU2Model`` (logging into ``log``)."""
+    md, directory = unpacked(fmu)
+    cls = FMU2Slave if kind == "CoSimulation" else FMU2Model
+    fmu_obj = cls(
+        guid=md.guid,
+        unzipDirectory=directory,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="test",
+    )
+    if log is None:
+        fmu_obj.instantiate()
+    else:
+        fmu_obj.instantiate(callbacks=log.callbacks())
+    return fmu_obj
+
+
+def run_cs(
+    fmu: Path,
+    start: Mapping[str, float],
+    inputs: Mapping[str, float],
+    step: float,
+    stop: float,
+    outputs: tuple[str, ...] = STATES,
+) -> np.ndarray:
+    """Co-simulate with constant inputs; return the outputs at every communication point."""
+    vr = value_refs(fmu)
+    s = instantiate(fmu)
+    s.setupExperiment(startTime=0.0)
+    s.setReal([vr[k] for k in start], list(start.values()))
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    s.setReal([vr[k] for k in inputs], list(inputs.values()))
+    out_refs = [vr[k] for k in outputs]
+    n = round(stop / step)
+    rows = [s.getReal(out_refs)]
+    for i in range(n):
+        s.doStep(i * step, step)
+        rows.append(s.getReal(out_refs))
+    s.terminate()
+    s.freeInstance()
+    return np.array(rows)
+
+
+def unicycle_rhs(u1: float, u2: float):
+    """Right-hand side of the paper's force-controlled unicycle."""
+
+    def f(t, s):
+        x, y, th, v, w = s
+        return [v * np.cos(th), v * np.sin(th), w, u1, u2]
+
+    return f
+
+
+def reference(f, y0, stop: float, t_eval=None, method: str = "DOP853") -> np.ndarray:
+    """High-accuracy solution (rtol = atol = 1e-12); states at ``t_eval`` or the end."""
+    sol = solve_ivp(f, (0.0, stop), y0, method=method, rtol=1e-12, atol=1e-12, t_eval=t_eval)
+    return sol.y.T if t_eval is not None else sol.y[:, -1]
