@@ -1,0 +1,153 @@
+"""Figures like the paper's (Figs. 1-4), for one or several runs overlaid.
+
+Every function takes ``Trace`` objects (plain arrays with a label), so the continuous
+reference, sampled-data co-simulations or logged data can be compared in one figure.
+Figures are built with ``matplotlib.figure.Figure`` (Agg canvas, no pyplot state) and
+saved as PNG.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from fmu_controller.params import ControllerParams
+from fmu_controller.polar import polar_coordinates
+
+DPI = 100
+FIGURES = ("path", "polar", "h", "u")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One run as arrays: t (n,), states (n, 5) = (x, y, theta, v, omega), u (n, 2), h (n,)."""
+
+    label: str
+    t: np.ndarray
+    states: np.ndarray
+    u: np.ndarray
+    h: np.ndarray
+
+    @classmethod
+    def of(cls, result: Any, label: str | None = None) -> Trace:
+        """A Trace from any object with ``t``, ``states``, ``u``, ``h`` attributes.
+
+        The default label is ``result.scenario.controller`` if there is one.
+        """
+        if label is None:
+            label = getattr(getattr(result, "scenario", None), "controller", "run")
+        return cls(label, *(np.asarray(getattr(result, k)) for k in ("t", "states", "u", "h")))
+
+    def polar(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rho, phi, alpha) as the controller computes them (alpha in (-pi, pi])."""
+        return polar_coordinates(self.states[:, 0], self.states[:, 1], self.states[:, 2])
+
+
+def _axes(nrows: int, height: float) -> tuple[Figure, list[Any]]:
+    fig = Figure(figsize=(6.4, height), layout="constrained")
+    return fig, list(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
+
+
+def path_figure(traces: Sequence[Trace], params: ControllerParams, title: str = "") -> Figure:
+    """Paths in the x-y plane with the boundary h = 0 and the unsafe set h <= 0 shaded."""
+    fig = Figure(figsize=(6.4, 5.2), layout="constrained")
+    ax = fig.subplots()
+    xy = np.concatenate([tr.states[:, :2] for tr in traces] + [np.zeros((1, 2))])
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = 0.1 * (hi - lo) + np.maximum(0.0, 2.0 - (hi - lo)) / 2 + 0.2  # span >= 2 m
+    lo, hi = lo - pad, hi + pad
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 500), np.linspace(lo[1], hi[1], 500))
+    hg = params.h(gx, gy)
+    ax.contourf(gx, gy, hg, levels=[hg.min() - 1.0, 0.0], colors=["0.8"])
+    ax.contour(gx, gy, hg, levels=[0.0], colors=["k"], linewidths=1.2)
+    for tr in traces:
+        (line,) = ax.plot(tr.states[:, 0], tr.states[:, 1], lw=1.3, label=tr.label)
+        ax.plot(*tr.states[0, :2], "o", color=line.get_color(), ms=5)
+    ax.plot(0.0, 0.0, "k*", ms=10, label="origin")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_title(title or "path (grey: unsafe set h <= 0; o: start)")
+    ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def polar_figure(traces: Sequence[Trace], title: str = "") -> Figure:
+    """rho, phi and alpha versus time."""
+    fig, axes = _axes(3, 6.0)
+    for tr in traces:
+        for ax, values in zip(axes, tr.polar(), strict=True):
+            ax.plot(tr.t, values, lw=1.2, label=tr.label)
+    for ax, name in zip(axes, ("rho (m)", "phi (rad)", "alpha (rad)"), strict=True):
+        ax.set_ylabel(name)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+    axes[0].set_title(title or "polar coordinates")
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("t (s)")
+    return fig
+
+
+def h_figure(traces: Sequence[Trace], title: str = "") -> Figure:
+    """h(t), on a symmetric-log axis (linear below 0.01), with the boundary h = 0."""
+    fig, (ax,) = _axes(1, 3.6)
+    for tr in traces:
+        ax.plot(tr.t, tr.h, lw=1.2, label=tr.label)
+    ax.axhline(0.0, color="r", lw=1.0, ls="--", label="h = 0")
+    ax.set_yscale("symlog", linthresh=1e-2)
+    low = min(float(np.min(tr.h)) for tr in traces)
+    ax.set_ylim(bottom=min(-0.02, 2.0 * low))
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("h")
+    ax.set_title(title or "safe-set function h(x(t), y(t))")
+    ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def u_figure(traces: Sequence[Trace], title: str = "") -> Figure:
+    """u1(t) and u2(t)."""
+    fig, axes = _axes(2, 4.8)
+    for tr in traces:
+        for ax, k in zip(axes, (0, 1), strict=True):
+            ax.plot(tr.t, tr.u[:, k], lw=1.0, label=tr.label)
+    axes[0].set_ylabel("u1 (m/s^2)")
+    axes[1].set_ylabel("u2 (rad/s^2)")
+    axes[0].set_title(title or "control inputs")
+    axes[0].legend(loc="best", fontsize="small")
+    axes[1].set_xlabel("t (s)")
+    return fig
+
+
+def save_figures(
+    traces: Sequence[Trace],
+    params: ControllerParams,
+    out_dir: str | Path,
+    prefix: str = "",
+    title: str = "",
+    dpi: int = DPI,
+) -> dict[str, Path]:
+    """Write ``{prefix}path.png``, ``polar.png``, ``h.png``, ``u.png`` into out_dir.
+
+    Returns
+    -------
+    dict
+        Figure name (``FIGURES``) to the written path.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = {
+        "path": path_figure(traces, params, title),
+        "polar": polar_figure(traces, title),
+        "h": h_figure(traces, title),
+        "u": u_figure(traces, title),
+    }
+    paths = {}
+    for name, fig in figures.items():
+        paths[name] = out / f"{prefix}{name}.png"
+        fig.savefig(paths[name], dpi=dpi)
+    return paths
