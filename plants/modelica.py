@@ -92,10 +92,10 @@ def tokenize(text: str, file: str = "<string>") -> list[Token]:
 
     while pos < len(text):
         match = _TOKEN.match(text, pos)
+        if text[pos] == "." and text[pos + 1 : pos + 2].isdigit():
+            raise error(pos, "unexpected '.': numbers must start with a digit (write 0.5)")
         if not match:
-            char = text[pos]
-            hint = " (numbers must start with a digit)" if char == "." else ""
-            raise error(pos, f"unexpected character {char!r}{hint}")
+            raise error(pos, f"unexpected character {text[pos]!r}")
         kind = match.lastgroup
         col = pos - line_start + 1
         end = match.end()
