@@ -40,8 +40,8 @@ class _CPrinter(C99CodePrinter):
     def _print_Pow(self, e: sp.Expr) -> str:
         base, exp = e.args
         if exp.is_Integer and 1 < abs(int(exp)) <= 4:
-            product = "*".join([f"({self._print(base)})"] * abs(int(exp)))
-            return product if exp > 0 else f"1.0/({product})"
+            product = "(" + "*".join([f"({self._print(base)})"] * abs(int(exp))) + ")"
+            return product if exp > 0 else f"(1.0/{product})"
         return super()._print_Pow(e)
 
 

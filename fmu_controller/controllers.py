@@ -109,7 +109,7 @@ class Controller:
     def __call__(self, state: Sequence[float]) -> ControlOutput:
         k = self.kernel(state)
         safe = k["h"] > 0.0
-        B = k["B"] if safe else math.inf
+        B = k["B"] if safe else 0.0  # B is undefined outside the safe set
         if self.mode == "nominal":
             return ControlOutput(k["u1_nom"], k["u2_nom"], k["h"], B, k["calV"], safe=safe)
         if self.mode == "pmn":

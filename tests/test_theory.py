@@ -78,7 +78,7 @@ def test_clf_constraint_feasible_where_lg_vanishes(params):
 def test_outside_safe_set_qp_brakes_and_reports_unsafe():
     c = Controller(EXAMPLE1, "qp")
     out = c((-5.0, 0.0, 0.3, 1.0, -2.0))  # h = 1 - 5 < 0
-    assert not out.safe and out.B == np.inf
+    assert not out.safe and out.B == 0.0
     assert (out.u1, out.u2) == (-EXAMPLE1.k_z * 1.0, EXAMPLE1.k_omega * 2.0)
 
 

@@ -6,7 +6,7 @@ void ctl_lyapunov_P(double lam, double k_rho, double k_alpha, double P[3])
 {
     P[0] = (1.0/2.0)*(lam + 1)/(k_alpha*lam);
     P[1] = -(1.0/2.0)/(k_rho*lam);
-    P[2] = (1.0/2.0)*k_alpha/((k_rho)*(k_rho)*lam) + (1.0/2.0)*lam/k_alpha + (1.0/2.0)/k_alpha;
+    P[2] = (1.0/2.0)*k_alpha/(((k_rho)*(k_rho))*lam) + (1.0/2.0)*lam/k_alpha + (1.0/2.0)/k_alpha;
 }
 
 void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS],
@@ -50,7 +50,7 @@ void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS
     const double t7 = ctl_sinc(t6);
     const double t8 = k_rho*t7;
     const double t9 = t3 + t5*t8;
-    const double t10 = (t1)*(t1);
+    const double t10 = ((t1)*(t1));
     const double t11 = t10*v;
     const double t12 = sin(alpha);
     const double t13 = t0*t12*v;
@@ -59,8 +59,8 @@ void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS
     const double t16 = t14*(k_alpha + 2*k_rho*t5*ctl_dsinc(t6) + t8);
     const double t17 = lam*t13*t8 - t16;
     const double t18 = k_rho*t10;
-    const double t19 = (rho)*(rho);
-    const double t20 = (alpha)*(alpha) + lam*(phi)*(phi) + t19;
+    const double t19 = ((rho)*(rho));
+    const double t20 = ((alpha)*(alpha)) + lam*((phi)*(phi)) + t19;
     const double t21 = p12*phi;
     const double t22 = alpha*p11 + t21;
     const double t23 = p22*phi;
@@ -77,12 +77,12 @@ void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS
     const double t37 = rho*v;
     const double t38 = mu*t36;
     const double t41 = h_cxy*y;
-    const double t42 = h_c0 + h_cx*x + h_cxx*(x)*(x) + h_cy*y + h_cyy*(y)*(y) + t41*x;
-    const double t43 = H_omega*(omega)*(omega) + H_v*(v)*(v) + 1.0/t42;
+    const double t42 = h_c0 + h_cx*x + h_cxx*((x)*(x)) + h_cy*y + h_cyy*((y)*(y)) + t41*x;
+    const double t43 = H_omega*((omega)*(omega)) + H_v*((v)*(v)) + 1.0/t42;
     const double z = t0*(t2 + v);
     const double omega_tilde = omega + t9;
-    const double t29 = (1.0/2.0)*(omega_tilde)*(omega_tilde);
-    const double t31 = (z)*(z);
+    const double t29 = (1.0/2.0)*((omega_tilde)*(omega_tilde));
+    const double t31 = ((z)*(z));
     const double t32 = (1.0/2.0)*t31;
     const double t39 = t30*z;
     const double t40 = omega_tilde*t28;
@@ -105,7 +105,7 @@ void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS
     out[16] = t40;
     out[17] = t42;
     out[18] = t43;
-    out[19] = -v*((h_cx + 2*h_cxx*x + t41)*cos(theta) + (h_cxy*x + h_cy + 2*h_cyy*y)*sin(theta))/(t42)*(t42);
+    out[19] = -v*((h_cx + 2*h_cxx*x + t41)*cos(theta) + (h_cxy*x + h_cy + 2*h_cyy*y)*sin(theta))/((t42)*(t42));
     out[20] = 2*H_v*t37;
     out[21] = 2*H_omega*omega;
     out[22] = alpha_B/t43;
