@@ -1,0 +1,109 @@
+"""cosim.metrics on synthetic data with known answers."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cosim.metrics import SUMMARY_KEYS, first_crossing, summarize
+from fmu_controller.params import EXAMPLE1
+
+
+def run(x, y, v=None, omega=None, u=None, t=None):
+    """Synthetic run: states from x(t), y(t) arrays, zeros elsewhere."""
+    n = len(x)
+    t = np.linspace(0.0, 1.0, n) if t is None else t
+    states = np.zeros((n, 5))
+    states[:, 0], states[:, 1] = x, y
+    if v is not None:
+        states[:, 3] = v
+    if omega is not None:
+        states[:, 4] = omega
+    u = np.zeros((n, 2)) if u is None else u
+    return t, states, u
+
+
+def test_first_crossing_interpolates_linearly():
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    assert first_crossing(t, [3.0, 1.0, -1.0, -3.0]) == pytest.approx(1.5)
+    assert first_crossing(t, [3.0, 2.0, 0.0, 1.0]) == pytest.approx(2.0)  # touch counts
+    assert first_crossing(t, [-1.0, 1.0, 2.0, 3.0]) == 0.0
+    assert first_crossing(t, [1.0, 0.5, 0.25, 0.1]) is None
+    assert first_crossing(t, [1.0, 0.5, 0.25, 0.1], level=0.4) == pytest.approx(1.0 + 0.1 / 0.25)
+    # only the first of several crossings
+    assert first_crossing(t, [1.0, -1.0, 1.0, -1.0]) == pytest.approx(0.5)
+    # a NaN sample counts as a crossing at its own time
+    assert first_crossing(t, [1.0, np.nan, 1.0, 1.0]) == 1.0
+
+
+def test_violation_time_interpolated():
+    # h = 1 - 2 t on t in [0, 1]: crosses 0 at t = 0.5; grid of 0.3 s misses it.
+    t = np.array([0.0, 0.3, 0.6, 0.9])
+    h = 1.0 - 2.0 * t
+    s = summarize(*run(np.ones(4), np.zeros(4), t=t), h)
+    assert s["violated"] and s["t_violation"] == pytest.approx(0.5)
+    assert s["min_h"] == pytest.approx(1.0 - 1.8)
+    assert s["final_h"] == pytest.approx(h[-1])
+
+
+def test_h_computed_from_params_when_not_given():
+    # Example 1: h = 1 + x - 8 y^2; along y = 0, x = 1 - 3 t: h = 2 - 3 t -> 0 at t = 2/3.
+    t = np.linspace(0.0, 1.0, 11)
+    s = summarize(*run(1.0 - 3.0 * t, np.zeros_like(t), t=t), params=EXAMPLE1)
+    assert s["t_violation"] == pytest.approx(2.0 / 3.0)
+    with pytest.raises(ValueError, match="h or params"):
+        summarize(*run(t, t, t=t))
+
+
+def test_convergence_and_settling_time():
+    # rho = exp(-t) along the x axis: rho < 0.01 at ln(100), interpolated linearly.
+    t = np.linspace(0.0, 8.0, 81)
+    rho = np.exp(-t)
+    s = summarize(*run(rho, np.zeros_like(t), t=t), np.ones_like(t))
+    i = int(np.argmax(rho < 0.01))
+    expected = t[i - 1] + 0.1 * (rho[i - 1] - 0.01) / (rho[i - 1] - rho[i])
+    assert s["t_rho_001"] == pytest.approx(expected)
+    assert abs(s["t_rho_001"] - np.log(100.0)) < 2e-3
+    assert s["converged"] and s["final_rho"] == pytest.approx(np.exp(-8.0))
+    assert not s["violated"] and s["t_violation"] is None
+    assert not s["undesirable_equilibrium"]
+    assert s["stop_time"] == 8.0
+
+
+def test_not_converged_and_never_settled():
+    t = np.linspace(0.0, 1.0, 5)
+    s = summarize(*run(np.full(5, 0.5), np.zeros(5), v=np.full(5, 1.0), t=t), np.ones(5))
+    assert not s["converged"] and s["t_rho_001"] is None
+    assert not s["undesirable_equilibrium"]  # still moving
+
+
+def test_undesirable_equilibrium_thresholds():
+    t = np.linspace(0.0, 1.0, 3)
+    h = np.ones(3)
+    stuck = summarize(*run(np.full(3, 1.2), np.full(3, 0.2), v=[1, 0.1, 3e-3], t=t), h)
+    assert stuck["undesirable_equilibrium"] and not stuck["converged"]
+    spinning = summarize(*run(np.full(3, 1.2), np.zeros(3), omega=[0, 0, 0.02], t=t), h)
+    assert not spinning["undesirable_equilibrium"]
+    near = summarize(*run(np.full(3, 0.02), np.zeros(3), t=t), h)  # rho < RHO_STUCK
+    assert not near["undesirable_equilibrium"]
+    custom = summarize(*run(np.full(3, 0.02), np.zeros(3), t=t), h, rho_stuck=0.01)
+    assert custom["undesirable_equilibrium"]
+
+
+def test_max_abs_inputs_and_json():
+    t = np.linspace(0.0, 1.0, 4)
+    u = np.array([[1.0, -2.0], [-5.0, 0.5], [2.0, 3.0], [0.0, 0.0]])
+    s = summarize(*run(np.ones(4), np.zeros(4), u=u, t=t), np.ones(4))
+    assert (s["max_abs_u1"], s["max_abs_u2"]) == (5.0, 3.0)
+    assert set(SUMMARY_KEYS) == set(s)
+    json.dumps(s)  # plain Python types only
+
+
+def test_shapes_checked():
+    t = np.linspace(0.0, 1.0, 4)
+    with pytest.raises(ValueError, match="expected t"):
+        summarize(t, np.zeros((4, 4)), np.zeros((4, 2)), np.ones(4))
+    with pytest.raises(ValueError, match="expected h"):
+        summarize(t, np.zeros((4, 5)), np.zeros((4, 2)), np.ones(3))
