@@ -1,0 +1,257 @@
+"""SafetyController.fmu against its Python twin, its timing semantics, and bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+from fmu_helpers import Log, instantiate, value_refs
+from helpers import random_states
+
+from fmu_controller.component import OUTPUT_NAMES, SampledController
+from fmu_controller.controllers import MODE_INDEX, Controller
+from fmu_controller.fmu import fmu_name
+from fmu_controller.params import EXAMPLE1, EXAMPLE2
+
+STATE = ("x", "y", "theta", "v", "omega")
+REALS = ("u1", "u2", "h", "B", "V", "delta1", "delta2")
+
+
+@pytest.fixture(scope="module")
+def controller_fmu(fmus):
+    return fmus["SafetyController"]
+
+
+class Slave:
+    """The controller FMU through fmpy, initialized with given parameters."""
+
+    def __init__(self, path, params=EXAMPLE1, mode="qp", Ts=1e-3, delay_samples=0, log=None):
+        self.vr = value_refs(path)
+        self.log = log or Log()
+        self.fmu = instantiate(path, log=self.log)
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.setInteger([self.vr["mode"], self.vr["delay_samples"]],
+                            [MODE_INDEX[mode], delay_samples])  # fmt: skip
+        names = [fmu_name(k) for k in params.as_dict()] + ["Ts"]
+        values = [*params.as_dict().values(), Ts]
+        self.fmu.setReal([self.vr[n] for n in names], values)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def set_inputs(self, state):
+        self.fmu.setReal([self.vr[n] for n in STATE], [float(s) for s in state])
+
+    def outputs(self) -> dict:
+        out = dict(zip(REALS, self.fmu.getReal([self.vr[n] for n in REALS]), strict=True))
+        out["active_set"] = self.fmu.getInteger([self.vr["active_set"]])[0]
+        out["safe"] = bool(self.fmu.getBoolean([self.vr["safe"]])[0])
+        return out
+
+    def do_step(self, t, h):
+        self.fmu.doStep(t, h)
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / (1.0 + abs(b))
+
+
+@pytest.mark.parametrize("mode", ["nominal", "pmn", "qp"])
+@pytest.mark.parametrize("params", [EXAMPLE1, EXAMPLE2], ids=["example1", "example2"])
+def test_fmu_equals_python_on_random_states(controller_fmu, params, mode):
+    """1500 random states (inside and outside the safe set, down to rho = 1e-3) per
+    example and mode: every output equal to 1e-9 relative."""
+    slave = Slave(controller_fmu, params, mode)
+    python = Controller(params, mode)
+    rng = np.random.default_rng(2024)
+    ties = 0
+    for n, s in enumerate(random_states(rng, 1500, box=8.0, rho_min=1e-3)):
+        slave.set_inputs(s)
+        got = slave.outputs()
+        ref = python(s)
+        for name in REALS:
+            assert _rel(got[name], getattr(ref, name)) <= 1e-9, (name, s, got, ref)
+        assert got["safe"] == ref.safe
+        ties += got["active_set"] != ref.active_set  # same w, different label at a tie
+        slave.do_step(n * 1e-3, 1e-3)
+    assert ties <= 3
+
+
+@pytest.mark.parametrize("delay_samples", [0, 1, 3])
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_timing_semantics_equal_python_component(controller_fmu, delay_samples, substeps):
+    """Sample, hold and delay: the FMU and the component give the same output sequence
+    for inputs that change at every communication point (h = Ts / substeps)."""
+    Ts = 0.01
+    h = Ts / substeps
+    slave = Slave(controller_fmu, EXAMPLE2, "qp", Ts, delay_samples)
+    python = SampledController(EXAMPLE2, "qp", Ts, delay_samples)
+    python.initialize(0.0)
+    rng = np.random.default_rng(delay_samples + 10 * substeps)
+    states = random_states(rng, 200, box=3.0)
+    for n, s in enumerate(states):
+        t = n * h
+        slave.set_inputs(s)
+        python.set_inputs(s)
+        got, ref = slave.outputs(), python.outputs()
+        for name in OUTPUT_NAMES:
+            if name != "active_set":
+                assert _rel(float(got[name]), float(ref[name])) <= 1e-9, (n, name, got, ref)
+        slave.do_step(t, h)
+        python.do_step(t, h)
+
+
+def test_component_delay_and_hold():
+    """u computed at t_k is applied on [t_{k+d}, t_{k+d+1}); zero before."""
+    Ts, d, substeps = 0.02, 2, 5
+    comp = SampledController(EXAMPLE1, "nominal", Ts, d)
+    comp.initialize(0.0)
+    rng = np.random.default_rng(3)
+    samples = random_states(rng, 12, box=3.0)
+    computed = [Controller(EXAMPLE1, "nominal")(s).u1 for s in samples]
+    for n in range(len(samples) * substeps):
+        k, j = divmod(n, substeps)
+        comp.set_inputs(samples[k] if j == 0 else samples[k] * 1.1)  # only samples count
+        expected = computed[k - d] if k >= d else 0.0
+        assert comp.outputs()["u1"] == expected, (n, k)
+        comp.do_step(n * Ts / substeps, Ts / substeps)
+
+
+def test_fmu_state_round_trip(controller_fmu):
+    """fmi2GetFMUstate / SetFMUstate restores the held values and the sample counter."""
+    slave = Slave(controller_fmu, EXAMPLE1, "qp", 0.01, 2)
+    rng = np.random.default_rng(4)
+    states = random_states(rng, 40, box=3.0)
+    for n, s in enumerate(states[:10]):
+        slave.set_inputs(s)
+        slave.do_step(n * 0.005, 0.005)
+    saved = slave.fmu.getFMUstate()
+
+    def run():
+        out = []
+        for n, s in enumerate(states[10:], start=10):
+            slave.set_inputs(s)
+            out.append(slave.outputs()["u1"])
+            slave.do_step(n * 0.005, 0.005)
+        return out
+
+    first = run()
+    slave.fmu.setFMUstate(saved)
+    assert run() == first
+
+
+def test_component_state_round_trip():
+    comp = SampledController(EXAMPLE2, "qp", 0.01, 1)
+    comp.initialize(0.0)
+    states = random_states(np.random.default_rng(5), 30, box=3.0)
+    for n, s in enumerate(states[:10]):
+        comp.set_inputs(s)
+        comp.do_step(n * 0.01, 0.01)
+    saved = comp.get_state()
+    first = [comp.set_inputs(s) or comp.outputs()["u2"] for s in states[10:]]
+    comp.set_state(saved)
+    assert [comp.set_inputs(s) or comp.outputs()["u2"] for s in states[10:]] == first
+
+
+BAD_PARAMETERS = [
+    ("Ts", 0.0, "Ts"),
+    ("Ts", -1e-3, "Ts"),
+    ("lambda", 0.0, "lambda"),
+    ("k_rho", -2.0, "k_rho"),
+    ("m", 0.5, "m "),
+    ("gamma", 0.9, "gamma"),
+    ("eps", 0.0, "eps"),
+    ("eps", 1.0, "eps"),
+    ("H_v", 0.0, "H_v"),
+    ("alpha_B", -1.0, "alpha_B"),
+    ("rho_min", 0.0, "rho_min"),
+    ("mode", 3, "mode"),
+    ("delay_samples", -1, "delay_samples"),
+    ("delay_samples", 1001, "delay_samples"),
+]
+
+
+@pytest.mark.parametrize(("name", "value", "mention"), BAD_PARAMETERS)
+def test_bad_parameter_refused_at_exit_initialization(controller_fmu, name, value, mention):
+    vr = value_refs(controller_fmu)
+    log = Log()
+    fmu = instantiate(controller_fmu, log=log)
+    fmu.setupExperiment(startTime=0.0)
+    if isinstance(value, int):
+        fmu.setInteger([vr[name]], [value])
+    else:
+        fmu.setReal([vr[name]], [value])
+    fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        fmu.exitInitializationMode()
+    errors = " ".join(log.errors())
+    assert f"parameter {mention}" in errors, errors
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_input_refused(controller_fmu, bad):
+    slave = Slave(controller_fmu)
+    slave.set_inputs((1.0, 0.1, 0.2, 0.3, 0.4))
+    before = slave.outputs()
+    with pytest.raises(FMICallException):
+        slave.fmu.setReal([slave.vr["v"]], [bad])
+    assert any("v" in m for m in slave.log.errors())
+    after = slave.outputs()
+    assert after == before and all(np.isfinite([after[n] for n in REALS]))
+
+
+def test_outside_safe_set_warns_and_brakes(controller_fmu):
+    slave = Slave(controller_fmu, EXAMPLE1, "qp")
+    state = (-5.0, 0.0, 0.3, 1.0, -2.0)  # h = 1 - 5 = -4
+    slave.set_inputs(state)
+    out = slave.outputs()
+    assert not out["safe"] and out["B"] == 0.0 and out["h"] == pytest.approx(-4.0)
+    assert (out["u1"], out["u2"]) == (-EXAMPLE1.k_z * 1.0, EXAMPLE1.k_omega * 2.0)
+    status = slave.fmu.fmi2DoStep(slave.fmu.component, 0.0, 1e-3, 1)
+    assert status == 1  # fmi2Warning
+    assert any("outside the safe set" in m for s, _, m in slave.log.messages if s == 1)
+
+
+@pytest.mark.parametrize("mode", ["nominal", "pmn", "qp"])
+def test_origin_gives_finite_continuous_outputs(controller_fmu, mode):
+    """rho -> 0 along a ray: outputs finite, and continuous across rho = rho_min."""
+    slave = Slave(controller_fmu, EXAMPLE1, mode)
+    rho_min = EXAMPLE1.rho_min
+    values = []
+    for n, rho in enumerate([1e-2, 1e-4, rho_min * (1 + 1e-9), rho_min * (1 - 1e-9), 1e-9, 0.0]):
+        slave.set_inputs((rho * 0.8, rho * 0.6, 0.3, 1e-3, -1e-3))
+        out = slave.outputs()
+        assert all(np.isfinite([out[n] for n in REALS])), out
+        values.append([out["u1"], out["u2"]])
+        slave.do_step(n * 1e-3, 1e-3)
+    np.testing.assert_allclose(values[2], values[3], rtol=1e-6, atol=1e-9)
+
+
+def test_step_longer_than_Ts_refused(controller_fmu):
+    slave = Slave(controller_fmu, Ts=1e-3)
+    slave.set_inputs((1.0, 0.1, 0.2, 0.3, 0.4))
+    with pytest.raises(FMICallException):
+        slave.do_step(0.0, 2e-3)
+    assert any("exceeds the sample period" in m for m in slave.log.errors())
+
+
+def test_component_refuses_bad_arguments():
+    with pytest.raises(ValueError, match="Ts"):
+        SampledController(Ts=0.0)
+    with pytest.raises(ValueError, match="delay_samples"):
+        SampledController(delay_samples=-1)
+    with pytest.raises(ValueError, match="mode"):
+        SampledController(mode="lqr")
+    comp = SampledController(Ts=1e-3)
+    comp.initialize(0.0)
+    with pytest.raises(ValueError, match="input v must be finite"):
+        comp.set_inputs((1.0, 0.0, 0.0, math.nan, 0.0))
+    comp.set_inputs((1.0, 0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="exceeds the sample period"):
+        comp.do_step(0.0, 2e-3)
+
+
+def test_fmpy_validate(controller_fmu):
+    assert validate_fmu(str(controller_fmu)) == []
