@@ -17,14 +17,16 @@ be shorter than Ts, not longer.
 from __future__ import annotations
 
 import copy
+import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from fmu_controller.controllers import MODES, STATE_NAMES, Controller, ControlOutput
 from fmu_controller.params import EXAMPLE1, ControllerParams
 
 SAMPLE_TOL = 1e-6  # relative to Ts
+LOG = logging.getLogger("fmu_controller")
 INPUT_NAMES = STATE_NAMES
 OUTPUT_NAMES = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "active_set", "safe")
 
@@ -37,7 +39,7 @@ class _ComponentState:
     held: list[tuple[float, float]]  # u_{k-d-1} .. u_{k-1} (at most d + 1), newest last
     last: ControlOutput | None  # evaluation at the last sample
     pending: ControlOutput | None = None  # evaluation at the current point, if a sample
-    warnings: list[str] = field(default_factory=list)
+    unsafe: bool = False  # the last sample was outside the safe set
 
 
 class SampledController:
@@ -165,6 +167,13 @@ class SampledController:
             del s.held[: -(self.delay_samples + 1)]
             s.last = sample
             s.next_sample += 1
+            if not sample.safe and not s.unsafe:
+                LOG.warning(
+                    "t = %g: measured state outside the safe set (h = %g <= 0); B is "
+                    "undefined, %s", s.time, sample.h,
+                    "applying the braking fallback" if self.mode == "qp" else "B is ignored",
+                )  # fmt: skip
+            s.unsafe = not sample.safe
         s.pending = None
         s.time = t + h
 

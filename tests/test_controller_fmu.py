@@ -255,3 +255,14 @@ def test_component_refuses_bad_arguments():
 
 def test_fmpy_validate(controller_fmu):
     assert validate_fmu(str(controller_fmu)) == []
+
+
+def test_component_logs_entering_unsafe_set(caplog):
+    comp = SampledController(EXAMPLE1, "qp", 1e-3)
+    comp.initialize(0.0)
+    with caplog.at_level("WARNING", logger="fmu_controller"):
+        for n, s in enumerate([(1.0, 0.0, 0.0, 0.0, 0.0), (-5.0, 0.0, 0.3, 1.0, -2.0),
+                               (-5.0, 0.0, 0.3, 1.0, -2.0)]):  # fmt: skip
+            comp.set_inputs(s)
+            comp.do_step(n * 1e-3, 1e-3)
+    assert len([r for r in caplog.records if "outside the safe set" in r.message]) == 1
