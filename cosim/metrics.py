@@ -8,8 +8,8 @@ Thresholds (module constants, all overridable by keyword):
 
 - ``RHO_CONVERGED = 1e-3`` m: ``converged`` means rho < 1e-3 at the last sample;
 - ``RHO_SETTLE = 1e-2`` m: ``t_rho_001`` is the first time rho < 0.01;
-- ``REST_SPEED = 1e-2`` (m/s and rad/s) and ``RHO_STUCK = 5e-2`` m:
-  ``undesirable_equilibrium`` means the run ends at rest, |v| < 0.01 and |omega| < 0.01
+- ``REST_SPEED = 5e-2`` (m/s and rad/s) and ``RHO_STUCK = 5e-2`` m:
+  ``undesirable_equilibrium`` means the run ends at rest, |v| < 0.05 and |omega| < 0.05
   at the last sample, while rho >= 0.05, i.e. stuck (or creeping) away from the origin.
   The gamma-m QP can do this because it puts safety before stability (paper, after
   Proposition 5).
@@ -26,7 +26,7 @@ from fmu_controller.params import ControllerParams
 
 RHO_CONVERGED = 1e-3
 RHO_SETTLE = 1e-2
-REST_SPEED = 1e-2
+REST_SPEED = 5e-2
 RHO_STUCK = 5e-2
 
 SUMMARY_KEYS = (

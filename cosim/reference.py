@@ -54,8 +54,9 @@ class ReferenceResult:
     h : ndarray, shape (n,)
     diagnostics : dict of str to ndarray, shape (n,)
         ``DIAGNOSTICS``: rho, phi, alpha (polar coordinates, alpha wrapped to (-pi, pi]),
-        B (inf outside the safe set), V (the CLF calV), active_set (QP: 0 none, 1 CLF,
-        2 CBF, 3 both; 0 for nominal/PMN), delta1, delta2 (QP relaxation).
+        B (as the controller reports it; meaningless where h <= 0), V (the CLF calV),
+        active_set (QP: 0 none, 1 CLF, 2 CBF, 3 both; 0 for nominal/PMN), delta1, delta2
+        (QP relaxation).
     t_events : dict of str to tuple of float
         ``"h_zero"``: times where h crosses 0 downwards; ``"rho_settle"``: times where
         rho crosses RHO_SETTLE downwards.

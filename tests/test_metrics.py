@@ -82,9 +82,9 @@ def test_not_converged_and_never_settled():
 def test_undesirable_equilibrium_thresholds():
     t = np.linspace(0.0, 1.0, 3)
     h = np.ones(3)
-    stuck = summarize(*run(np.full(3, 1.2), np.full(3, 0.2), v=[1, 0.1, 3e-3], t=t), h)
+    stuck = summarize(*run(np.full(3, 1.2), np.full(3, 0.2), v=[1, 0.1, 0.04], t=t), h)
     assert stuck["undesirable_equilibrium"] and not stuck["converged"]
-    spinning = summarize(*run(np.full(3, 1.2), np.zeros(3), omega=[0, 0, 0.02], t=t), h)
+    spinning = summarize(*run(np.full(3, 1.2), np.zeros(3), omega=[0, 0, 0.06], t=t), h)
     assert not spinning["undesirable_equilibrium"]
     near = summarize(*run(np.full(3, 0.02), np.zeros(3), t=t), h)  # rho < RHO_STUCK
     assert not near["undesirable_equilibrium"]
