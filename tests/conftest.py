@@ -24,3 +24,11 @@ def fmus() -> dict[str, Path]:
     from fmi_runtime.build import ensure_fmus
 
     return ensure_fmus(FMU_DIR)
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory) -> Path:
+    """The non-Python FMI host (tests/c_host/fmu_host.c), compiled once."""
+    from fmu_helpers import build_c_host
+
+    return build_c_host(tmp_path_factory.mktemp("host"))

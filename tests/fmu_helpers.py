@@ -109,3 +109,27 @@ def reference(f, y0, stop: float, t_eval=None, method: str = "DOP853") -> np.nda
     """High-accuracy solution (rtol = atol = 1e-12); states at ``t_eval`` or the end."""
     sol = solve_ivp(f, (0.0, stop), y0, method=method, rtol=1e-12, atol=1e-12, t_eval=t_eval)
     return sol.y.T if t_eval is not None else sol.y[:, -1]
+
+
+def host_args(fmu: Path) -> list[str]:
+    """``SO GUID RESOURCE_URI`` of an FMU for the C host (tests/c_host/fmu_host.c)."""
+    md, directory = unpacked(fmu)
+    so = Path(directory) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+    return [str(so), md.guid, (Path(directory) / "resources").as_uri()]
+
+
+def build_c_host(directory: Path) -> Path:
+    """Compile the C host into ``directory``; returns the executable."""
+    import subprocess
+
+    import fmpy
+
+    exe = directory / "fmu_host"
+    include = Path(fmpy.__file__).parent / "c-code"
+    source = Path(__file__).parent / "c_host" / "fmu_host.c"
+    subprocess.run(
+        ["gcc", "-O2", "-Wall", "-Werror", "-o", str(exe), str(source), f"-I{include}",
+         "-ldl", "-lm"],
+        check=True,
+    )  # fmt: skip
+    return exe

@@ -13,11 +13,11 @@ import pytest
 from fmpy.validation import validate_fmu
 from fmu_helpers import (
     STATES,
+    host_args,
     instantiate,
     reference,
     run_cs,
     unicycle_rhs,
-    unpacked,
     value_refs,
 )
 
@@ -151,24 +151,6 @@ def test_fmu_state_round_trip(plant_fmus):
 # --------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def c_host(tmp_path_factory) -> Path:
-    exe = tmp_path_factory.mktemp("host") / "fmu_host"
-    include = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(
-        ["gcc", "-O2", "-Wall", "-Werror", "-o", str(exe), str(HERE / "c_host" / "fmu_host.c"),
-         f"-I{include}", "-ldl", "-lm"],
-        check=True,
-    )  # fmt: skip
-    return exe
-
-
-def host_args(fmu: Path) -> list[str]:
-    md, directory = unpacked(fmu)
-    so = Path(directory) / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-    return [str(so), md.guid, (Path(directory) / "resources").as_uri()]
-
-
 def outputs_args(fmu: Path) -> list[str]:
     vr = value_refs(fmu)
     return [a for k in STATES for a in ("--out", f"{k}={vr[k]}")]
@@ -228,8 +210,10 @@ def damper_spec() -> ModelSpec:
             ),
             Variable("v", causality="input", variability="continuous", start=0.0),
             Variable("omega", causality="input", variability="continuous", start=0.0),
-            Variable("u1", causality="output", variability="discrete", initial="exact", start=0.0),
-            Variable("u2", causality="output", variability="discrete", initial="exact", start=0.0),
+            Variable("u1", causality="output", variability="discrete", initial="calculated",
+                     dependencies=("v", "omega"), initial_dependencies=("k", "v", "omega")),
+            Variable("u2", causality="output", variability="discrete", initial="calculated",
+                     dependencies=("v", "omega"), initial_dependencies=("k", "v", "omega")),
             Variable(
                 "samples",
                 type="Integer",

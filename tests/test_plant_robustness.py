@@ -304,3 +304,24 @@ def test_random_co_simulation_sequences(worker, plant_fmus, start, calls, name):
 )
 def test_random_model_exchange_sequences(worker, plant_fmus, start, calls, name):
     check_reply(worker(plant_fmus[name], start + calls, kind="ModelExchange"))
+
+
+# --------------------------------------------------------------------------
+# the controller FMU (same runtime, custom doStep, Integer parameters)
+# --------------------------------------------------------------------------
+
+controller_calls = st.one_of(
+    cs_calls,
+    st.lists(st.floats(-10, 10), min_size=5, max_size=5).map(
+        lambda s: ["setReal", [0, 1, 2, 3, 4], s]),  # measured state
+    st.just(["getReal", [5, 6, 7, 8, 9, 10, 11]]),  # u1, u2, h, B, V, delta1, delta2
+    st.builds(lambda vr, i: ["setInteger", [vr], [i]], st.integers(0, 3),
+              st.one_of(st.integers(-2, 4), st.integers(-2**31, 2**31 - 1))),
+    st.builds(lambda h: ["doStep", None, h], st.sampled_from([1e-4, 5e-4, 1e-3, 2e-3])),
+)  # fmt: skip
+
+
+@RANDOM
+@given(cs_prefix, st.lists(controller_calls, max_size=30))
+def test_random_controller_sequences(worker, fmus, start, calls):
+    check_reply(worker(fmus["SafetyController"], start + calls))

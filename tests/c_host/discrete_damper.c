@@ -1,7 +1,8 @@
 /*
  * A tiny Co-Simulation-only, discrete-time model on the shared runtime
- * (HAS_DO_STEP): at every communication point it samples v and omega and holds
- * u1 = -k v, u2 = -k omega for the step.  It exists to test the runtime's custom
+ * (HAS_DO_STEP): at every communication point its outputs are u1 = -k v,
+ * u2 = -k omega of the inputs just set (direct feedthrough, as SafetyController
+ * at a sample), held over the step; doStep counts the samples.  It exists to test the runtime's custom
  * doStep path and the C host's closed-loop mode; it also shows how a controller
  * FMU is written against fmi_runtime/c/model.h.
  */
@@ -21,13 +22,14 @@ fmi2Status validateParameters(ModelInstance *comp) {
     return fmi2OK;
 }
 
-void calculateValues(ModelInstance *comp) { (void)comp; /* outputs change in doStep only */ }
+void calculateValues(ModelInstance *comp) {
+    R(VR_u1) = -R(VR_k) * R(VR_v);
+    R(VR_u2) = -R(VR_k) * R(VR_omega);
+}
 
 fmi2Status doStep(ModelInstance *comp, fmi2Real t, fmi2Real h) {
     (void)t;
     (void)h;
-    R(VR_u1) = -R(VR_k) * R(VR_v);
-    R(VR_u2) = -R(VR_k) * R(VR_omega);
     I(VR_samples) += 1;
     return fmi2OK;
 }

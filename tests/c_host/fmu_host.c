@@ -20,10 +20,14 @@
  *
  * Single mode (no --controller): the plant runs with constant inputs.
  * Closed-loop mode: at each communication point t_k the plant outputs are
- * passed to the controller, the controller does its step (t_k, h), its outputs
- * are passed to the plant, and the plant does its step (Gauss-Seidel order).
+ * set as controller inputs, the controller outputs (direct feedthrough at a
+ * sample) are set as plant inputs, then both do their step (t_k, h) -- the
+ * coupling order of docs/usage.md, which adds no loop delay.
  * --bench N: instead of the CSV, time N plant round trips (set inputs, doStep,
- * get outputs) and print "median_ns=<median> n=<N>".
+ * get outputs) and print "median_ns=<median> n=<N>"; with --controller, time N
+ * closed-loop steps and print the medians of the plant round trip and of the
+ * controller round trip (set inputs, get outputs, doStep) as
+ * "median_ns=<plant> controller_median_ns=<controller> n=<N>".
  * Exit status: 0 on success, 2 if a call failed (details on stderr), 1 on
  * usage errors.
  */
@@ -227,11 +231,20 @@ int main(int argc, char **argv) {
 
     if (bench > 0) {
         double *samples = (double *)malloc(sizeof(double) * (size_t)bench);
+        double *csamples = (double *)malloc(sizeof(double) * (size_t)bench);
         fmi2ValueReference ovr[MAX_ITEMS];
         double ovalue[MAX_ITEMS], t = 0.0;
         for (int k = 0; k < nout; k++) ovr[k] = out[k].vr;
+        setAll(&plant, inputs, ninputs, "fmi2SetReal (input)");
         for (long n = 0; n < bench; n++) {
             double t0 = now();
+            if (cso) {
+                transfer(&plant, &controller, p2c, np2c);
+                transfer(&controller, &plant, c2p, nc2p);
+                check(controller.doStep(controller.c, t, h, fmi2True), "fmi2DoStep (controller)");
+                csamples[n] = now() - t0;
+                t0 = now();
+            }
             setAll(&plant, inputs, ninputs, "fmi2SetReal (input)");
             check(plant.doStep(plant.c, t, h, fmi2True), "fmi2DoStep");
             check(plant.getReal(plant.c, ovr, (size_t)nout, ovalue), "fmi2GetReal");
@@ -239,8 +252,14 @@ int main(int argc, char **argv) {
             t += h;
         }
         qsort(samples, (size_t)bench, sizeof(double), compareDouble);
-        printf("median_ns=%.1f n=%ld\n", 1e9 * samples[bench / 2], bench);
+        printf("median_ns=%.1f", 1e9 * samples[bench / 2]);
+        if (cso) {
+            qsort(csamples, (size_t)bench, sizeof(double), compareDouble);
+            printf(" controller_median_ns=%.1f", 1e9 * csamples[bench / 2]);
+        }
+        printf(" n=%ld\n", bench);
         free(samples);
+        free(csamples);
     } else {
         long steps = (long)(stop / h + 0.5);
         printf("time");
@@ -253,8 +272,8 @@ int main(int argc, char **argv) {
             double t = n * h;
             if (cso) {
                 transfer(&plant, &controller, p2c, np2c);
-                check(controller.doStep(controller.c, t, h, fmi2True), "fmi2DoStep (controller)");
                 transfer(&controller, &plant, c2p, nc2p);
+                check(controller.doStep(controller.c, t, h, fmi2True), "fmi2DoStep (controller)");
             }
             check(plant.doStep(plant.c, t, h, fmi2True), "fmi2DoStep (plant)");
             if ((n + 1) % every == 0 || n + 1 == steps)
