@@ -1,0 +1,189 @@
+"""Recorded co-simulation results: in memory, as CSV, and atomic file writes.
+
+A :class:`CosimResult` holds every recorded variable of both FMUs on the communication
+grid as one numpy structured array: the first field is ``time``, the others are named
+``<participant>.<variable>`` (``controller.u1``, ``plant.x``, ...) with the FMU's type
+(Real: float64, Integer: int32, Boolean: bool).
+
+CSV format (``write_csv``, read back with :func:`fmpy.util.read_csv`): one header line of
+double-quoted column names, the same as the fields of the structured array, then one
+line per communication point, values separated by commas; Reals are written with 17
+significant digits (``%.17g``, exact round trip), Integers as integers, Booleans as 0/1.
+
+Every file is written atomically (:func:`atomic_writer`): into a temporary file in the
+target directory, then renamed over the target with ``os.replace``, so a reader sees the
+old file or the complete new one, never a partial file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from fmpy.util import read_csv as _fmpy_read_csv
+
+TIME = "time"
+STATE_NAMES = ("x", "y", "theta", "v", "omega")
+INPUT_NAMES = ("u1", "u2")
+
+
+@dataclass
+class CosimResult:
+    """Every recorded variable of a co-simulation on the communication grid.
+
+    Attributes
+    ----------
+    data : ndarray
+        Structured array, one row per communication point t_n; fields ``time`` then
+        ``<participant>.<variable>``.
+    complete : bool
+        False if the run stopped early on an error (``data`` holds the points recorded
+        before it).
+    error : str or None
+        The error message of an incomplete run.
+    info : dict
+        Run configuration and timing (JSON-serializable): step_size, sample_period,
+        steps_per_sample, latency_steps, steps, wall_time_s, participants, ...
+    """
+
+    data: np.ndarray
+    complete: bool = True
+    error: str | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Column names, ``time`` first."""
+        return tuple(self.data.dtype.names)
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data[TIME]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[name]
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def columns(self, prefix: str, names: Sequence[str]) -> np.ndarray:
+        """Columns ``<prefix>.<name>`` stacked as a float array of shape (n, len(names))."""
+        return np.column_stack([self.data[f"{prefix}.{n}"].astype(float) for n in names])
+
+    @property
+    def states(self) -> np.ndarray:
+        """Plant state (x, y, theta, v, omega), shape (n, 5)."""
+        return self.columns("plant", STATE_NAMES)
+
+    @property
+    def u(self) -> np.ndarray:
+        """Plant inputs (u1, u2) as applied (after hold, delay and latency), shape (n, 2)."""
+        return self.columns("plant", INPUT_NAMES)
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """``{column name: array}``."""
+        return {name: self.data[name] for name in self.names}
+
+    def write_csv(self, path: str | os.PathLike) -> Path:
+        """Write ``data`` as CSV (module docstring), atomically."""
+        return write_csv(path, self.data)
+
+
+def structured(columns: Mapping[str, np.ndarray]) -> np.ndarray:
+    """A structured array from ``{name: 1-d array}`` (all of one length), in dict order."""
+    arrays = list(columns.values())
+    n = len(arrays[0]) if arrays else 0
+    dtype = np.dtype([(name, np.asarray(a).dtype) for name, a in columns.items()])
+    out = np.empty(n, dtype=dtype)
+    for name, a in columns.items():
+        out[name] = a
+    return out
+
+
+def _format(dtype: np.dtype) -> str:
+    if dtype.kind == "f":
+        return "%.17g"
+    return "%d"
+
+
+def write_csv(path: str | os.PathLike, data: np.ndarray) -> Path:
+    """Write a structured array as CSV readable by ``fmpy.util.read_csv``, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+    data : ndarray
+        Structured array with scalar fields (``time`` first by convention).
+
+    Returns
+    -------
+    Path
+        The written file.
+    """
+    names = data.dtype.names
+    header = ",".join(f'"{n}"' for n in names)
+    fmt = ",".join(_format(data.dtype[n]) for n in names)
+    matrix = np.column_stack([data[n].astype(float) for n in names]) if len(data) else None
+    with atomic_writer(path) as f:
+        f.write(header + "\n")
+        if matrix is not None:
+            np.savetxt(f, matrix, fmt=fmt, delimiter=",")
+    return Path(path)
+
+
+def read_csv(path: str | os.PathLike) -> np.ndarray:
+    """Read a result CSV with fmpy (every column as float64)."""
+    return _fmpy_read_csv(str(path))
+
+
+@contextmanager
+def atomic_writer(path: str | os.PathLike, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file next to ``path``; on success rename it over ``path``.
+
+    On an exception the temporary file is removed and ``path`` is left untouched.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
+            yield f
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: str | os.PathLike, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON (NaN and inf as null), atomically."""
+    text = json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n"
+    with atomic_writer(path) as f:
+        f.write(text)
+    return Path(path)
+
+
+def _jsonable(obj: Any) -> Any:
+    """Plain JSON values: numpy scalars to Python, non-finite floats to None, paths to str."""
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        return value if np.isfinite(value) else None
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    return obj
