@@ -4,8 +4,10 @@
 - ``pmn``: Freeman-Kokotovic pointwise min-norm control for the CLF calV;
 - ``qp``: the CLF-CBF gamma-m QP, eq. (QP1), Proposition 5.
 
-Near the origin every division by rho uses rho_r = max(rho, rho_min); outside the safe
-set (h <= 0) the QP controller brakes, u = (-k_z v, -k_omega omega) (docs/theory.md).
+Near the origin every division by rho uses rho_r = max(rho, rho_min), and below
+2 rho_min the control blends into braking, u = (-k_z v, -k_omega omega), which is all
+that is left for rho <= rho_min; outside the safe set (h <= 0) the QP controller brakes
+too (docs/theory.md, section 4).
 """
 
 from __future__ import annotations
@@ -108,35 +110,25 @@ class Controller:
 
     def __call__(self, state: Sequence[float]) -> ControlOutput:
         k = self.kernel(state)
+        v, omega = float(state[3]), float(state[4])
+        brake = (-self.params.k_z * v, -self.params.k_omega * omega)
         safe = k["h"] > 0.0
         B = k["B"] if safe else 0.0  # B is undefined outside the safe set
+        delta, active = (0.0, 0.0), ACTIVE_NONE
         if self.mode == "nominal":
-            return ControlOutput(k["u1_nom"], k["u2_nom"], k["h"], B, k["calV"], safe=safe)
-        if self.mode == "pmn":
+            u = (k["u1_nom"], k["u2_nom"])
+        elif self.mode == "pmn":
             u_bar = pmn_u_bar(k)
-            return ControlOutput(k["rho_r"] * u_bar[0], u_bar[1], k["h"], B, k["calV"], safe=safe)
-        if not safe:  # outside the safe set B is undefined: brake (docs/theory.md)
-            v, omega = state[3], state[4]
-            return ControlOutput(
-                -self.params.k_z * v,
-                -self.params.k_omega * omega,
-                k["h"],
-                B,
-                k["calV"],
-                safe=False,
-            )
-        sol = self.solve_qp(k)
-        return ControlOutput(
-            k["rho_r"] * sol.u_bar[0],
-            sol.u_bar[1],
-            k["h"],
-            B,
-            k["calV"],
-            float(sol.delta[0]),
-            float(sol.delta[1]),
-            sol.active_set,
-            True,
-        )
+            u = (k["rho_r"] * u_bar[0], u_bar[1])
+        elif not safe:  # outside the safe set B is undefined: brake (docs/theory.md)
+            u = brake
+        else:
+            sol = self.solve_qp(k)
+            u = (k["rho_r"] * sol.u_bar[0], sol.u_bar[1])
+            delta, active = (sol.delta[0], sol.delta[1]), sol.active_set
+        w = parking_weight(k["rho"], self.params.rho_min)
+        u = (w * u[0] + (1 - w) * brake[0], w * u[1] + (1 - w) * brake[1])
+        return ControlOutput(u[0], u[1], k["h"], B, k["calV"], *delta, active, safe)
 
     def qp_data(self, k: dict[str, float]) -> tuple[np.ndarray, float, np.ndarray, float]:
         """(L1, b1, L2, b2) of the gamma-m QP (eq. QP1) from kernel outputs."""
@@ -149,6 +141,15 @@ class Controller:
     def solve_qp(self, k: dict[str, float]) -> QPSolution:
         L1, b1, L2, b2 = self.qp_data(k)
         return SOLVERS[self.solver](L1, b1, L2, b2, self.params.m)
+
+
+def parking_weight(rho: float, rho_min: float) -> float:
+    """Weight of the control law against braking near the origin (docs/theory.md, sec. 4).
+
+    1 for rho >= 2 rho_min, 0 for rho <= rho_min, linear in between: inside rho_min the
+    polar coordinates carry no information and the controller only brakes.
+    """
+    return min(1.0, max(0.0, rho / rho_min - 1.0))
 
 
 def pmn_u_bar(k: dict[str, float]) -> np.ndarray:

@@ -55,7 +55,7 @@ class ControllerParams:
     mu: float = 1.0
     m: float = 2.0
     gamma: float = 1.5
-    eps: float = 0.1
+    eps: float = 0.5
     H_v: float = 0.1
     H_omega: float = 0.1
     h_c0: float = 1.0

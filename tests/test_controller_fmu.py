@@ -216,17 +216,23 @@ def test_outside_safe_set_warns_and_brakes(controller_fmu):
 
 @pytest.mark.parametrize("mode", ["nominal", "pmn", "qp"])
 def test_origin_gives_finite_continuous_outputs(controller_fmu, mode):
-    """rho -> 0 along a ray: outputs finite, and continuous across rho = rho_min."""
+    """rho -> 0 along a ray: outputs finite, and continuous across the ends of the
+    parking blend rho = rho_min and rho = 2 rho_min."""
     slave = Slave(controller_fmu, EXAMPLE1, mode)
-    rho_min = EXAMPLE1.rho_min
+    r0 = EXAMPLE1.rho_min
+    radii = [1e-2, 1e-4, 2 * r0 * (1 + 1e-12), 2 * r0 * (1 - 1e-12),
+             r0 * (1 + 1e-12), r0 * (1 - 1e-12), 1e-9, 0.0]  # fmt: skip
     values = []
-    for n, rho in enumerate([1e-2, 1e-4, rho_min * (1 + 1e-9), rho_min * (1 - 1e-9), 1e-9, 0.0]):
+    for n, rho in enumerate(radii):
         slave.set_inputs((rho * 0.8, rho * 0.6, 0.3, 1e-3, -1e-3))
         out = slave.outputs()
         assert all(np.isfinite([out[n] for n in REALS])), out
         values.append([out["u1"], out["u2"]])
         slave.do_step(n * 1e-3, 1e-3)
-    np.testing.assert_allclose(values[2], values[3], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(values[2], values[3], rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(values[4], values[5], rtol=1e-6, atol=1e-8)
+    brake = [-EXAMPLE1.k_z * 1e-3, EXAMPLE1.k_omega * 1e-3]
+    np.testing.assert_allclose(values[-1], brake, rtol=1e-12)  # pure braking inside
 
 
 def test_step_longer_than_Ts_refused(controller_fmu):

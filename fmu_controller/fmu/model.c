@@ -96,7 +96,25 @@ static int solveQP(const double L1[2], double b1, const double L2[2], double b2,
 
 static double gammaF(double s, double gamma) { return s >= 0.0 ? gamma * s : s; }
 
+/* controllers.py: parking_weight */
+static double parkingWeight(double rho, double rho_min)
+{
+    return fmin(1.0, fmax(0.0, rho / rho_min - 1.0));
+}
+
+static int evaluateLaw(ModelInstance *comp, Evaluation *e, double *rho_out);
+
 static int evaluate(ModelInstance *comp, Evaluation *e)
+{
+    double rho, w;
+    if (!evaluateLaw(comp, e, &rho)) return 0;
+    w = parkingWeight(rho, R(VR_rho_min));
+    e->u1 = w * e->u1 + (1.0 - w) * (-R(VR_k_z) * R(VR_v));
+    e->u2 = w * e->u2 + (1.0 - w) * (-R(VR_k_omega) * R(VR_omega));
+    return 1;
+}
+
+static int evaluateLaw(ModelInstance *comp, Evaluation *e, double *rho_out)
 {
     const double x = R(VR_x), y = R(VR_y), theta = R(VR_theta), v = R(VR_v), omega = R(VR_omega);
     const double rho = hypot(x, y), phi = atan2(y, x);
@@ -110,6 +128,7 @@ static int evaluate(ModelInstance *comp, Evaluation *e)
     par[CTL_PAR_p12] = comp->d.user.P[1];
     par[CTL_PAR_p22] = comp->d.user.P[2];
     ctl_kernel(in, par, k);
+    *rho_out = rho;
 
     memset(e, 0, sizeof(*e));
     e->h = k[CTL_OUT_h];
