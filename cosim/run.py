@@ -1,0 +1,269 @@
+"""One co-simulation run of a scenario, its summary and files; the demo's runs.
+
+``run_scenario`` maps a :class:`~cosim.scenarios.Scenario` onto the master: the
+controller FMU's parameters (``mode``, ``delay_samples``, every ControllerParams field
+under its FMU name), the plant's start values (the initial state) and the timing
+(``Ts``, h = Ts / plant_steps_per_sample, latency_steps). ``write_run`` writes
+``result.csv``, ``summary.json`` and the figures of a run into a directory, each file
+atomically.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.master import ComponentSlave, FMUCallError, Slave, Timing, cosimulate
+from cosim.metrics import SUMMARY_KEYS, summarize
+from cosim.results import CosimResult, write_json
+from cosim.scenarios import Scenario
+from fmu_controller.controllers import STATE_NAMES
+
+CONTROLLER_FMU = "SafetyController"
+PLANT_FMU = "ForceUnicycle"
+DEFAULT_FMU_DIR = Path("build") / "fmus"
+
+
+def controller_values(scenario: Scenario) -> dict[str, float | int]:
+    """Parameters of ``SafetyController.fmu`` for a scenario (Ts is set by the master)."""
+    from fmu_controller.fmu import MODES, fmu_name
+
+    return {"mode": MODES[scenario.controller], "delay_samples": scenario.delay_samples} | {
+        fmu_name(k): v for k, v in scenario.params.as_dict().items()
+    }
+
+
+def plant_values(scenario: Scenario) -> dict[str, float]:
+    """Start values of the plant: the initial state (x, y, theta, v, omega)."""
+    return dict(zip(STATE_NAMES, scenario.initial_state, strict=True))
+
+
+def timing(scenario: Scenario, step_size: float | None = None) -> Timing:
+    """The master's grid: h = Ts / plant_steps_per_sample unless ``step_size`` is given."""
+    if step_size is not None:
+        return Timing(scenario.stop_time, step_size, scenario.Ts, scenario.latency_steps)
+    return Timing.sampled(
+        scenario.stop_time, scenario.Ts, scenario.plant_steps_per_sample, scenario.latency_steps
+    )
+
+
+def default_fmus(fmu_dir: str | os.PathLike | None = None) -> dict[str, Path]:
+    """``{"controller": path, "plant": path}`` of the project's FMUs, built if needed."""
+    from fmi_runtime.build import ensure_fmus
+
+    built = ensure_fmus(fmu_dir if fmu_dir is not None else DEFAULT_FMU_DIR)
+    return {"controller": built[CONTROLLER_FMU], "plant": built[PLANT_FMU]}
+
+
+@dataclass
+class RunResult:
+    """A co-simulation of a scenario with its summary.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    cosim : CosimResult
+        Every recorded variable (possibly incomplete, see ``cosim.complete``).
+    summary : dict
+        ``summary.json``: the metrics (``cosim.metrics.SUMMARY_KEYS``) of the plant
+        trajectory on the communication grid, steps, wall_time_s, complete, error and
+        the run configuration.
+    label : str
+        Legend label in figures.
+    """
+
+    scenario: Scenario
+    cosim: CosimResult
+    summary: dict[str, Any]
+    label: str
+
+    @property
+    def complete(self) -> bool:
+        return self.cosim.complete
+
+    # the Trace protocol of cosim.plots: t, states, u (applied to the plant), h (plant)
+    @property
+    def t(self) -> np.ndarray:
+        return self.cosim.t
+
+    @property
+    def states(self) -> np.ndarray:
+        return self.cosim.states
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.cosim.u
+
+    @property
+    def h(self) -> np.ndarray:
+        s = self.states
+        return np.asarray(self.scenario.params.h(s[:, 0], s[:, 1]), dtype=float)
+
+
+def run_label(scenario: Scenario) -> str:
+    """``qp, Ts = 10 ms`` (+ d, L when non-zero)."""
+    label = f"{scenario.controller}, Ts = {scenario.Ts * 1e3:g} ms"
+    if scenario.delay_samples:
+        label += f", d = {scenario.delay_samples}"
+    if scenario.latency_steps:
+        label += f", L = {scenario.latency_steps}"
+    return label
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    controller_fmu: str | os.PathLike | None = None,
+    plant_fmu: str | os.PathLike | None = None,
+    fmu_dir: str | os.PathLike | None = None,
+    python_controller: bool = False,
+    step_size: float | None = None,
+    plant_overrides: Mapping[str, float] | None = None,
+) -> RunResult:
+    """Co-simulate a scenario (controller FMU or its Python twin against the plant FMU).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controller_fmu, plant_fmu : path, optional
+        FMU files; default: the project's FMUs in ``fmu_dir``, built if missing.
+    fmu_dir : path, optional
+        Where the project's FMUs are built (default ``build/fmus``).
+    python_controller : bool
+        Use the Python ``SampledController`` (:class:`~cosim.master.ComponentSlave`)
+        instead of the controller FMU.
+    step_size : float, optional
+        Communication step h; default Ts / plant_steps_per_sample.
+    plant_overrides : mapping, optional
+        Further plant values (e.g. ``integratorTolerance``).
+
+    Returns
+    -------
+    RunResult
+        Also when an FMU fails mid-run: then ``complete`` is False and the summary
+        holds the error and the metrics of what was simulated.
+
+    Raises
+    ------
+    FMULoadError, TimingError, ValueError, CosimError
+        Before the run (missing or broken FMU, bad timing or values).
+    """
+    grid = timing(scenario, step_size)
+    fmus: dict[str, Path] = {}
+    if plant_fmu is None or (controller_fmu is None and not python_controller):
+        fmus = default_fmus(fmu_dir)
+    if controller_fmu is not None:
+        fmus["controller"] = Path(controller_fmu)
+    if plant_fmu is not None:
+        fmus["plant"] = Path(plant_fmu)
+    controller: Slave | Path = ComponentSlave() if python_controller else fmus["controller"]
+    try:
+        cosim = cosimulate(
+            controller,
+            fmus["plant"],
+            grid,
+            controller_values=controller_values(scenario),
+            plant_values=plant_values(scenario) | dict(plant_overrides or {}),
+        )
+    except FMUCallError as exc:
+        cosim = exc.result
+    summary = run_summary(
+        scenario,
+        cosim,
+        fmus={
+            "controller": "python" if python_controller else str(fmus["controller"]),
+            "plant": str(fmus["plant"]),
+        },
+    )
+    return RunResult(scenario, cosim, summary, run_label(scenario))
+
+
+def run_config(scenario: Scenario, cosim: CosimResult) -> dict[str, Any]:
+    """The configuration block of summary.json."""
+    info = cosim.info
+    return {
+        "scenario": scenario.name,
+        "source": scenario.source,
+        "controller": scenario.controller,
+        "Ts": scenario.Ts,
+        "delay_samples": scenario.delay_samples,
+        "latency_steps": info.get("latency_steps", scenario.latency_steps),
+        "step_size": info.get("step_size"),
+        "steps_per_sample": info.get("steps_per_sample"),
+        "loop_delay_s": scenario.delay_samples * scenario.Ts
+        + info.get("latency_steps", 0) * info.get("step_size", 0.0),
+        "stop_time": scenario.stop_time,
+        "initial_state": dict(zip(STATE_NAMES, scenario.initial_state, strict=True)),
+        "params": scenario.params.as_dict(),
+    }
+
+
+def run_summary(
+    scenario: Scenario, cosim: CosimResult, fmus: Mapping[str, str] | None = None
+) -> dict[str, Any]:
+    """summary.json of a run: metrics of the plant trajectory, timing, configuration."""
+    if len(cosim) > 0:
+        s = cosim.states
+        metrics = summarize(cosim.t, s, cosim.u, h=scenario.params.h(s[:, 0], s[:, 1]))
+    else:
+        metrics = dict.fromkeys(SUMMARY_KEYS)
+    return {
+        "scenario": scenario.name,
+        "controller": scenario.controller,
+        **metrics,
+        "steps": cosim.info.get("steps", 0),
+        "wall_time_s": cosim.info.get("wall_time_s"),
+        "loop_time_s": cosim.info.get("loop_time_s"),
+        "complete": cosim.complete,
+        "error": cosim.error,
+        "config": run_config(scenario, cosim),
+        "fmus": dict(fmus or {}),
+        "grid": "metrics over the communication points t_n = n h of the plant trajectory",
+    }
+
+
+def write_run(out_dir: str | os.PathLike, run: RunResult, figures: bool = True) -> dict[str, Path]:
+    """Write ``result.csv``, ``summary.json`` and (optionally) the figures, atomically.
+
+    Returns
+    -------
+    dict
+        ``{"csv": ..., "summary": ..., <figure name>: ...}``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Path] = {"csv": run.cosim.write_csv(out / "result.csv")}
+    if figures and len(run.cosim) > 1:
+        paths |= save_figures_atomically(
+            [run], run.scenario, out, title=f"{run.scenario.name}, {run.label} (co-simulation)"
+        )
+    summary = run.summary | {"figures": {k: str(v) for k, v in paths.items() if k != "csv"}}
+    paths["summary"] = write_json(out / "summary.json", summary)
+    return paths
+
+
+def save_figures_atomically(
+    runs: list[Any], scenario: Scenario, out_dir: Path, prefix: str = "", title: str = ""
+) -> dict[str, Path]:
+    """``cosim.plots.save_figures`` into a temporary directory, then renamed into place."""
+    from cosim.plots import Trace, save_figures
+
+    traces = [r if isinstance(r, Trace) else Trace.of(r, getattr(r, "label", None)) for r in runs]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out_dir, prefix=".figures-"))
+    try:
+        written = save_figures(traces, scenario.params, tmp, prefix=prefix, title=title)
+        final = {}
+        for name, path in written.items():
+            final[name] = out_dir / path.name
+            os.replace(path, final[name])
+        return final
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
