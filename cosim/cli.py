@@ -116,11 +116,100 @@ def _add_reference(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_reference)
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """A grid of co-simulations: sweep.csv, sweep.json and figures into ``args.out``."""
+    from cosim.study import prepare_runner, write_figures, write_sweep
+    from cosim.sweep import SweepGrid, run_sweep
+
+    grid = SweepGrid(
+        scenarios=args.scenario, controllers=args.controller, Ts=args.ts,
+        delay_samples=args.delay_samples, latency_steps=args.latency_steps,
+        eps=args.eps or (None,), margin_modes=args.margin_mode,
+        predict_delay=[bool(p) for p in args.predict_delay], random_ics=args.random_ics,
+        seed=args.seed, stop_time=args.stop_time,
+    )  # fmt: skip
+    try:
+        configs = grid.configs()
+        for cfg in configs:
+            cfg.scenario_object()  # validate every configuration before running any
+        run, versions = prepare_runner(args.fmu_dir)
+    except (ValueError, OSError) as exc:
+        print(f"cosim sweep: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    result = run_sweep(configs, args.cache or out / "cache", jobs=args.jobs,
+                       progress=not args.quiet, versions=versions, run=run)  # fmt: skip
+    write_sweep(out, result.rows)
+    write_figures(out, result.rows)
+    print(f"{len(result.rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
+          f"{result.wall_time_s:.1f} s -> {out / 'sweep.csv'}")  # fmt: skip
+    for failure in result.failed:
+        print(f"failed: {failure}", file=sys.stderr)
+    return 1 if result.failed else 0
+
+
+def _add_sweep(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("sweep", help="run a grid of co-simulations (parallel, resumable)")
+    p.add_argument("--scenario", nargs="+", default=["example1", "example2"])
+    p.add_argument("--controller", nargs="+", choices=("nominal", "pmn", "qp"),
+                   default=["nominal", "pmn", "qp"])  # fmt: skip
+    p.add_argument("--ts", nargs="+", type=float, default=[1e-3, 1e-2],
+                   help="sample periods in s (0 = continuous-time reference)")  # fmt: skip
+    p.add_argument("--delay-samples", nargs="+", type=int, default=[0])
+    p.add_argument("--latency-steps", nargs="+", type=int, default=[0])
+    p.add_argument("--eps", nargs="+", type=float, help="eps values (default: the scenario's)")
+    p.add_argument("--margin-mode", nargs="+", type=int, default=[0])
+    p.add_argument("--predict-delay", nargs="+", type=int, choices=(0, 1), default=[0])
+    p.add_argument("--random-ics", type=int, default=0,
+                   help="N random initial states inside the safe set per scenario")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
+    p.add_argument("--jobs", type=int, help="worker processes (default: the machine's cores)")
+    p.add_argument("--cache", help="run cache directory (default: OUT/cache)")
+    p.add_argument("--fmu-dir", default="build/fmus")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", default="out/sweep")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    """The default sweep and docs/sample-rate-study.md."""
+    from cosim.study import prepare_runner, study_grid, write_study, write_sweep
+    from cosim.sweep import run_sweep
+
+    run, versions = prepare_runner(args.fmu_dir)
+    out = Path(args.out)
+    result = run_sweep(study_grid().configs(), args.cache or out / "cache", jobs=args.jobs,
+                       progress=not args.quiet, versions=versions, run=run)  # fmt: skip
+    write_sweep(out, result.rows)
+    n_runs = len(result.rows) - result.cached
+    info = {"wall_time_s": result.wall_time_s, "runs": len(result.rows),
+            "computed": n_runs, "failed": len(result.failed), "jobs": args.jobs}  # fmt: skip
+    doc = write_study(args.doc, result.rows, args.figures, info)
+    print(f"{len(result.rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
+          f"{result.wall_time_s:.1f} s -> {doc}")  # fmt: skip
+    return 1 if result.failed else 0
+
+
+def _add_study(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("study", help="the sample-rate study: sweep + docs page")
+    p.add_argument("--out", default="out/study", help="sweep.csv, sweep.json, cache")
+    p.add_argument("--doc", default="docs/sample-rate-study.md")
+    p.add_argument("--figures", default="docs/figures/study")
+    p.add_argument("--cache", help="run cache directory (default: OUT/cache)")
+    p.add_argument("--jobs", type=int)
+    p.add_argument("--fmu-dir", default="build/fmus")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_study)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
     parser.subparsers = parser.add_subparsers(dest="command", required=True)
     _add_build(parser.subparsers)
     _add_reference(parser.subparsers)
+    _add_sweep(parser.subparsers)
+    _add_study(parser.subparsers)
     return parser
 
 
