@@ -203,6 +203,138 @@ def _add_study(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_study)
 
 
+def _fail(command: str, exc: BaseException, code: int) -> int:
+    print(f"cosim {command}: error: {exc}", file=sys.stderr)
+    return code
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    """One co-simulation: result.csv, summary.json and figures into ``args.out``."""
+    from cosim.master import CosimError, FMULoadError
+    from cosim.run import run_scenario, write_run
+    from cosim.scenarios import load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        changes: dict = {k: v for k, v in (
+            ("controller", args.controller), ("Ts", args.ts),
+            ("delay_samples", args.delay_samples), ("latency_steps", args.latency_steps),
+            ("plant_steps_per_sample", args.plant_steps_per_sample),
+            ("stop_time", args.stop_time)) if v is not None}  # fmt: skip
+        overrides = dict(_parse_assignment(a) for a in args.param)
+        if overrides:
+            changes["params"] = overrides
+        scenario = scenario.replace(**changes)
+        run = run_scenario(
+            scenario,
+            controller_fmu=args.controller_fmu,
+            plant_fmu=args.plant_fmu,
+            fmu_dir=args.fmu_dir,
+            python_controller=args.python_controller,
+            step_size=args.step_size,
+            plant_overrides=dict(_parse_assignment(a) for a in args.plant_param),
+        )
+    except FMULoadError as exc:
+        return _fail("run", exc, 1)
+    except (ValueError, CosimError) as exc:
+        return _fail("run", exc, 2)
+    try:
+        paths = write_run(Path(args.out), run, figures=not args.no_figures)
+    except OSError as exc:
+        return _fail("run", f"cannot write the results: {exc}", 1)
+    s = run.summary
+    if not run.complete:
+        print(f"cosim run: simulation failed: {run.cosim.error}", file=sys.stderr)
+        done = f"{len(run.cosim)} points simulated before the error"
+        print(f"cosim run: wrote the {done} to {paths['csv']} and {paths['summary']} "
+              "(complete: false)", file=sys.stderr)  # fmt: skip
+        return 1
+    for key in ("min_h", "violated", "t_violation", "converged", "final_rho", "t_rho_001",
+                "max_abs_u1", "max_abs_u2", "steps", "wall_time_s"):  # fmt: skip
+        print(f"{key}: {s[key]}")
+    print(f"wrote {paths['csv']}, {paths['summary']}")
+    return 0
+
+
+def _add_run(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "run", help="co-simulate the controller FMU against the plant FMU (fmpy)"
+    )
+    p.add_argument("--scenario", required=True, help="example1, example2 or a TOML file")
+    p.add_argument("--controller", choices=("nominal", "pmn", "qp"))
+    p.add_argument("--ts", type=float, help="controller sample period Ts in s")
+    p.add_argument("--delay-samples", type=int, help="controller delay d in samples (>= 0)")
+    p.add_argument("--latency-steps", type=int,
+                   help="transport latency L (controller to plant) in steps h")  # fmt: skip
+    step = p.add_mutually_exclusive_group()
+    step.add_argument("--plant-steps-per-sample", type=int,
+                      help="communication steps per sample N: h = Ts / N")  # fmt: skip
+    step.add_argument("--step-size", type=float,
+                      help="communication step h in s (Ts must be a multiple of it)")  # fmt: skip
+    p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a controller parameter (repeatable)")  # fmt: skip
+    p.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set a plant FMU variable, e.g. integratorTolerance=1e-8")  # fmt: skip
+    p.add_argument("--controller-fmu", help="controller FMU (default: the built one)")
+    p.add_argument("--plant-fmu", help="plant FMU (default: the built ForceUnicycle)")
+    p.add_argument("--python-controller", action="store_true",
+                   help="the Python SampledController instead of the controller FMU")  # fmt: skip
+    p.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built")
+    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--out", default="out/run", help="output directory (default: out/run)")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    """fmpy.validation.validate_fmu on every built FMU (or the given files)."""
+    from cosim.run import validate_fmus
+
+    if args.fmu:
+        paths = [Path(p) for p in args.fmu]
+    else:
+        from fmi_runtime.build import ensure_fmus
+
+        paths = list(ensure_fmus(args.fmu_dir).values())
+    problems = validate_fmus(paths)
+    for path, found in problems.items():
+        print(f"{path}: {'OK' if not found else f'{len(found)} problem(s)'}")
+        for problem in found:
+            print(f"  {problem}", file=sys.stderr)
+    return 1 if any(problems.values()) else 0
+
+
+def _add_validate(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("validate", help="validate the FMUs with fmpy")
+    p.add_argument("fmu", nargs="*", help="FMU files (default: every FMU, built if needed)")
+    p.add_argument("--fmu-dir", default="build/fmus")
+    p.set_defaults(func=_cmd_validate)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    """Both examples, three controllers, sampled vs continuous: out/report.md."""
+    from cosim.master import CosimError
+    from cosim.report import run_demo
+
+    try:
+        run_demo(args.out, periods=args.ts, fmu_dir=args.fmu_dir, jobs=args.jobs)
+    except (ValueError, CosimError, OSError) as exc:
+        return _fail("demo", exc, 1)
+    return 0
+
+
+def _add_demo(subparsers: argparse._SubParsersAction) -> None:
+    from cosim.report import DEMO_PERIODS
+
+    p = subparsers.add_parser("demo", help="the demo: out/report.md")
+    p.add_argument("--out", default="out")
+    p.add_argument("--ts", nargs="+", type=float, default=list(DEMO_PERIODS),
+                   help="sample periods in s (multiples of 1 ms)")  # fmt: skip
+    p.add_argument("--fmu-dir", default="build/fmus")
+    p.add_argument("--jobs", type=int, help="processes for the references")
+    p.set_defaults(func=_cmd_demo)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
     parser.subparsers = parser.add_subparsers(dest="command", required=True)
@@ -210,6 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_reference(parser.subparsers)
     _add_sweep(parser.subparsers)
     _add_study(parser.subparsers)
+    _add_run(parser.subparsers)
+    _add_validate(parser.subparsers)
+    _add_demo(parser.subparsers)
     return parser
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.master import ComponentSlave, FMUCallError, Slave, Timing, cosimulate
+from cosim.master import ComponentSlave, FMUCallError, FMULoadError, Slave, Timing, cosimulate
 from cosim.metrics import SUMMARY_KEYS, summarize
 from cosim.results import CosimResult, write_json
 from cosim.scenarios import Scenario
@@ -156,6 +156,9 @@ def run_scenario(
         Before the run (missing or broken FMU, bad timing or values).
     """
     grid = timing(scenario, step_size)
+    for given, name in ((controller_fmu, "controller"), (plant_fmu, "plant")):
+        if given is not None and not Path(given).is_file():
+            raise FMULoadError(f"{name} FMU not found: {given}")
     fmus: dict[str, Path] = {}
     if plant_fmu is None or (controller_fmu is None and not python_controller):
         fmus = default_fmus(fmu_dir)
@@ -267,3 +270,20 @@ def save_figures_atomically(
         return final
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def validate_fmus(paths: list[Path]) -> dict[Path, list[str]]:
+    """``{path: problems}`` of ``fmpy.validation.validate_fmu`` (a missing or unreadable
+    file is a problem too)."""
+    from fmpy.validation import validate_fmu
+
+    problems: dict[Path, list[str]] = {}
+    for path in paths:
+        if not Path(path).is_file():
+            problems[path] = [f"file not found: {path}"]
+            continue
+        try:
+            problems[path] = list(validate_fmu(str(path)))
+        except Exception as exc:  # a broken zip, unreadable XML, ...
+            problems[path] = [f"cannot validate {path}: {type(exc).__name__}: {exc}"]
+    return problems
