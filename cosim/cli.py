@@ -317,7 +317,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from cosim.report import run_demo
 
     try:
-        run_demo(args.out, periods=args.ts, fmu_dir=args.fmu_dir, jobs=args.jobs)
+        run_demo(args.out, periods=args.ts, fmu_dir=args.fmu_dir, jobs=args.jobs,
+                 stop_time=args.stop_time)  # fmt: skip
     except (ValueError, CosimError, OSError) as exc:
         return _fail("demo", exc, 1)
     return 0
@@ -332,6 +333,7 @@ def _add_demo(subparsers: argparse._SubParsersAction) -> None:
                    help="sample periods in s (multiples of 1 ms)")  # fmt: skip
     p.add_argument("--fmu-dir", default="build/fmus")
     p.add_argument("--jobs", type=int, help="processes for the references")
+    p.add_argument("--stop-time", type=float, help="shorter runs (default: the scenarios')")
     p.set_defaults(func=_cmd_demo)
 
 
