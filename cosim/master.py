@@ -568,7 +568,7 @@ class ComponentSlave(Slave):
     """
 
     inputs = ("x", "y", "theta", "v", "omega")
-    outputs = ("u1", "u2", "h", "B", "V", "delta1", "delta2")
+    outputs = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu")
 
     def __init__(self, name: str = "controller", solver: str = "closed_form") -> None:
         from fmu_controller.fmu import FMU_NAME
@@ -578,10 +578,12 @@ class ComponentSlave(Slave):
         self.label = f"{name} (Python SampledController)"
         self.solver = solver
         self._field_of = {FMU_NAME.get(f, f): f for f in ControllerParams.__dataclass_fields__}
-        self.parameters = ("mode", "Ts", "delay_samples", *self._field_of)
+        self.parameters = ("mode", "Ts", "delay_samples", "margin_mode", "predict_delay",
+                           *self._field_of)  # fmt: skip
         self.recorded = tuple((n, "real") for n in self.inputs + self.outputs) + (
             ("active_set", "int"),
             ("safe", "bool"),
+            ("margin_ok", "bool"),
         )
         self.component = None
         self.messages: list[str] = []
@@ -601,8 +603,9 @@ class ComponentSlave(Slave):
         mode = int(values.get("mode", MODES["qp"]))
         if mode not in modes:
             raise ValueError(f"{self.label}: parameter mode must be 0, 1 or 2, got {mode}")
+        fields = {self._field_of[k]: v for k, v in values.items() if k in self._field_of}
         params = EXAMPLE1.replace(
-            **{self._field_of[k]: float(v) for k, v in values.items() if k in self._field_of}
+            **{f: type(getattr(EXAMPLE1, f))(v) for f, v in fields.items()}  # FMU types
         )
         self.component = SampledController(
             params,
@@ -610,6 +613,8 @@ class ComponentSlave(Slave):
             float(values.get("Ts", 1e-3)),
             int(values.get("delay_samples", 0)),
             solver=self.solver,
+            margin_mode=int(values.get("margin_mode", 0)),
+            predict_delay=bool(values.get("predict_delay", False)),
         )
         self.component.initialize(start_time)
 

@@ -35,9 +35,12 @@ def controller_values(scenario: Scenario) -> dict[str, float | int]:
     """Parameters of ``SafetyController.fmu`` for a scenario (Ts is set by the master)."""
     from fmu_controller.fmu import MODES, fmu_name
 
-    return {"mode": MODES[scenario.controller], "delay_samples": scenario.delay_samples} | {
-        fmu_name(k): v for k, v in scenario.params.as_dict().items()
-    }
+    return {
+        "mode": MODES[scenario.controller],
+        "delay_samples": scenario.delay_samples,
+        "margin_mode": scenario.margin_mode,
+        "predict_delay": scenario.predict_delay,
+    } | {fmu_name(k): v for k, v in scenario.params.as_dict().items()}
 
 
 def plant_values(scenario: Scenario) -> dict[str, float]:

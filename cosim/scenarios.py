@@ -22,6 +22,8 @@ A scenario is a TOML file::
     delay_samples = 0                 # integer >= 0
     latency_steps = 0                 # integer >= 0
     plant_steps_per_sample = 1        # integer >= 1
+    margin_mode = 0                   # 0 off, 1 sampled-data CBF margin (QP only)
+    predict_delay = false             # predict the state d Ts ahead (needs d > 0)
 
 The paper's two examples ship with the package (``cosim/scenarios/*.toml``); see
 ``list_scenarios``. Every key is checked: an unknown key or a bad value raises a
@@ -54,6 +56,8 @@ _SAMPLING_DEFAULTS: dict[str, float | int] = {
     "delay_samples": 0,
     "latency_steps": 0,
     "plant_steps_per_sample": 1,
+    "margin_mode": 0,
+    "predict_delay": False,
 }
 _PARAM_KEYS = tuple(f.name for f in fields(ControllerParams))
 
@@ -77,6 +81,10 @@ class Scenario:
         Input delay in whole samples, and computation latency in plant steps (>= 0).
     plant_steps_per_sample : int
         Plant communication steps per controller sample (>= 1).
+    margin_mode : int
+        0: the paper's QP; 1: with the sampled-data CBF margin (docs/theory.md, sec. 5).
+    predict_delay : bool
+        Evaluate the controller at the state predicted d Ts ahead.
     source : str or None
         File the scenario was read from (for messages), None if built in code.
 
@@ -96,6 +104,8 @@ class Scenario:
     delay_samples: int = 0
     latency_steps: int = 0
     plant_steps_per_sample: int = 1
+    margin_mode: int = 0
+    predict_delay: bool = False
     source: str | None = None
 
     def __post_init__(self) -> None:
@@ -108,6 +118,11 @@ class Scenario:
         for key in ("delay_samples", "latency_steps", "plant_steps_per_sample"):
             low = 1 if key == "plant_steps_per_sample" else 0
             object.__setattr__(self, key, _int_at_least(key, getattr(self, key), low))
+        if self.margin_mode not in (0, 1) or isinstance(self.margin_mode, bool):
+            raise ValueError(f"margin_mode must be 0 (off) or 1 (sampled-data margin), "
+                             f"got {self.margin_mode!r}")  # fmt: skip
+        if not isinstance(self.predict_delay, bool):
+            raise ValueError(f"predict_delay must be true or false, got {self.predict_delay!r}")
         object.__setattr__(self, "initial_state", self._checked_initial_state())
 
     def _checked_initial_state(self) -> tuple[float, ...]:

@@ -84,6 +84,8 @@ class RunConfig:
                 delay_samples=self.delay_samples,
                 latency_steps=self.latency_steps,
                 plant_steps_per_sample=self.plant_steps_per_sample(),
+                margin_mode=self.margin_mode,
+                predict_delay=self.predict_delay,
             )
         if self.eps is not None:
             changes["params"] = {"eps": self.eps}

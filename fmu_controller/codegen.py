@@ -69,8 +69,15 @@ def _assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
     return ordered, [S.z, S.omega_tilde, *reduced[2:]]
 
 
-def _check_order(assignments: list[tuple[sp.Symbol, sp.Expr]]) -> None:
-    known = set(S.INPUTS) | set(S.PARAMETERS)
+def _margin_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    subs, reduced = sp.cse(list(S.margin_expressions().values()),
+                           symbols=sp.numbered_symbols("t"), optimizations="basic")  # fmt: skip
+    _check_order(subs, S.MARGIN_INPUTS)
+    return subs, reduced
+
+
+def _check_order(assignments: list[tuple[sp.Symbol, sp.Expr]], inputs=S.INPUTS) -> None:
+    known = set(inputs) | set(S.PARAMETERS)
     for sym, expr in assignments:
         missing = expr.free_symbols - known
         if missing:
@@ -78,30 +85,49 @@ def _check_order(assignments: list[tuple[sp.Symbol, sp.Expr]]) -> None:
         known.add(sym)
 
 
-def python_source() -> str:
+def _py_function(name, inputs, assignments, outputs, doc) -> list[str]:
     printer = _PyPrinter({"fully_qualified_modules": False, "inline": True})
-    assignments, outputs = _assignments()
-    args = ", ".join(s.name for s in S.INPUTS)
     pars = ", ".join(s.name for s in S.PARAMETERS)
     lines = [
-        f'"""{HEADER_NOTE}"""',
-        "# ruff: noqa",
-        "from numpy import cos, sin, log, sqrt",
-        "from fmu_controller.special import sinc, dsinc",
-        "",
-        f"INPUTS = {tuple(s.name for s in S.INPUTS)!r}",
-        f"PARAMETERS = {tuple(s.name for s in S.PARAMETERS)!r}",
-        f"OUTPUTS = {S.OUTPUTS!r}",
         "",
         "",
-        f"def kernel({args}, params):",
-        '    """Every output of symbolic.kernel_expressions(), in OUTPUTS order."""',
+        f"def {name}({', '.join(s.name for s in inputs)}, params):",
+        f'    """{doc}"""',
         f"    ({pars},) = params",
     ]
     lines += [f"    {s.name} = {printer.doprint(e)}" for s, e in assignments]
     lines.append("    return (")
     lines += [f"        {printer.doprint(e)}," for e in outputs]
     lines.append("    )")
+    return lines
+
+
+def python_source() -> str:
+    lines = [
+        f'"""{HEADER_NOTE}"""',
+        "# ruff: noqa",
+        "from numpy import cos, sin, log, sqrt",
+        "from numpy import abs as Abs",
+        "from fmu_controller.special import sinc, dsinc",
+        "",
+        f"INPUTS = {tuple(s.name for s in S.INPUTS)!r}",
+        f"PARAMETERS = {tuple(s.name for s in S.PARAMETERS)!r}",
+        f"OUTPUTS = {S.OUTPUTS!r}",
+        f"MARGIN_INPUTS = {tuple(s.name for s in S.MARGIN_INPUTS)!r}",
+        f"MARGIN_OUTPUTS = {S.MARGIN_OUTPUTS!r}",
+    ]
+    lines += _py_function(
+        "kernel",
+        S.INPUTS,
+        *_assignments(),
+        "Every output of symbolic.kernel_expressions(), in OUTPUTS order.",
+    )
+    lines += _py_function(
+        "margin",
+        S.MARGIN_INPUTS,
+        *_margin_assignments(),
+        "symbolic.margin_expressions(), in MARGIN_OUTPUTS order.",
+    )
     return "\n".join(lines) + "\n"
 
 
@@ -115,9 +141,28 @@ def _lyapunov_c(printer: _CPrinter) -> list[str]:
     ]
 
 
-def c_sources() -> tuple[str, str]:
+def _c_function(name, n_in, n_out, inputs, assignments, outputs) -> list[str]:
     printer = _CPrinter()
-    assignments, outputs = _assignments()
+    used = set().union(
+        *(e.free_symbols for _, e in assignments), *(e.free_symbols for e in outputs)
+    )
+    return [
+        f"void {name}(const double in[{n_in}], const double par[CTL_N_PARAMETERS],",
+        f"                double out[{n_out}])",
+        "{",
+        *(f"    const double {s.name} = in[{i}];" for i, s in enumerate(inputs)),
+        *(
+            f"    const double {s.name} = par[{i}];"
+            for i, s in enumerate(S.PARAMETERS)
+            if s in used
+        ),
+        *(f"    const double {s.name} = {printer.doprint(e)};" for s, e in assignments),
+        *(f"    out[{i}] = {printer.doprint(e)};" for i, e in enumerate(outputs)),
+        "}",
+    ]
+
+
+def c_sources() -> tuple[str, str]:
     header = [
         f"/* {HEADER_NOTE} */",
         "#ifndef CTL_KERNEL_H",
@@ -126,9 +171,13 @@ def c_sources() -> tuple[str, str]:
         f"#define CTL_N_INPUTS {len(S.INPUTS)}",
         f"#define CTL_N_PARAMETERS {len(S.PARAMETERS)}",
         f"#define CTL_N_OUTPUTS {len(S.OUTPUTS)}",
+        f"#define CTL_N_MARGIN_INPUTS {len(S.MARGIN_INPUTS)}",
+        f"#define CTL_N_MARGIN_OUTPUTS {len(S.MARGIN_OUTPUTS)}",
         *(f"#define CTL_IN_{s.name} {i}" for i, s in enumerate(S.INPUTS)),
         *(f"#define CTL_PAR_{s.name} {i}" for i, s in enumerate(S.PARAMETERS)),
         *(f"#define CTL_OUT_{n} {i}" for i, n in enumerate(S.OUTPUTS)),
+        *(f"#define CTL_MIN_{s.name} {i}" for i, s in enumerate(S.MARGIN_INPUTS)),
+        *(f"#define CTL_MOUT_{n} {i}" for i, n in enumerate(S.MARGIN_OUTPUTS)),
         "",
         "double ctl_sinc(double s);",
         "double ctl_dsinc(double s);",
@@ -137,6 +186,9 @@ def c_sources() -> tuple[str, str]:
         "/* Every output of symbolic.kernel_expressions(). */",
         "void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS],",
         "                double out[CTL_N_OUTPUTS]);",
+        "/* symbolic.margin_expressions(): h_lo, B_hi, nu_B over a hold interval. */",
+        "void ctl_margin(const double in[CTL_N_MARGIN_INPUTS],",
+        "                const double par[CTL_N_PARAMETERS], double out[CTL_N_MARGIN_OUTPUTS]);",
         "",
         "#endif",
     ]
@@ -145,16 +197,17 @@ def c_sources() -> tuple[str, str]:
         "#include <math.h>",
         '#include "kernel.h"',
         "",
-        *_lyapunov_c(printer),
+        *_lyapunov_c(_CPrinter()),
         "",
-        "void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS],",
-        "                double out[CTL_N_OUTPUTS])",
-        "{",
-        *(f"    const double {s.name} = in[{i}];" for i, s in enumerate(S.INPUTS)),
-        *(f"    const double {s.name} = par[{i}];" for i, s in enumerate(S.PARAMETERS)),
-        *(f"    const double {s.name} = {printer.doprint(e)};" for s, e in assignments),
-        *(f"    out[{i}] = {printer.doprint(e)};" for i, e in enumerate(outputs)),
-        "}",
+        *_c_function("ctl_kernel", "CTL_N_INPUTS", "CTL_N_OUTPUTS", S.INPUTS, *_assignments()),
+        "",
+        *_c_function(
+            "ctl_margin",
+            "CTL_N_MARGIN_INPUTS",
+            "CTL_N_MARGIN_OUTPUTS",
+            S.MARGIN_INPUTS,
+            *_margin_assignments(),
+        ),
     ]
     return "\n".join(header) + "\n", "\n".join(body) + "\n"
 

@@ -26,9 +26,11 @@ from fmu_controller.controllers import MODES, STATE_NAMES, Controller, ControlOu
 from fmu_controller.params import EXAMPLE1, ControllerParams
 
 SAMPLE_TOL = 1e-6  # relative to Ts
+PREDICT_SUBSTEPS = 8
 LOG = logging.getLogger("fmu_controller")
 INPUT_NAMES = STATE_NAMES
-OUTPUT_NAMES = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "active_set", "safe")
+OUTPUT_NAMES = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "active_set", "safe",
+                "margin_nu", "margin_ok")  # fmt: skip
 
 
 @dataclass
@@ -40,6 +42,33 @@ class _ComponentState:
     last: ControlOutput | None  # evaluation at the last sample
     pending: ControlOutput | None = None  # evaluation at the current point, if a sample
     unsafe: bool = False  # the last sample was outside the safe set
+    margin_failed: bool = False  # the last sample could not meet the margin
+
+
+def predict_state(
+    state: Sequence[float], inputs: Sequence[tuple[float, float]], Ts: float
+) -> tuple[float, ...]:
+    """The plant state after holding each of ``inputs`` for Ts, from ``state``.
+
+    Integrates eqs. (WMR-1), (WMR-2) with PREDICT_SUBSTEPS classical RK4 steps per
+    sample; v, omega and theta are polynomials in t under a held input, which RK4
+    integrates exactly, so only x, y carry a (fifth-order) error.
+    """
+    x = [float(s) for s in state]
+    h = Ts / PREDICT_SUBSTEPS
+
+    def f(q, u):
+        return (q[3] * math.cos(q[2]), q[3] * math.sin(q[2]), q[4], u[0], u[1])
+
+    for u in inputs:
+        for _ in range(PREDICT_SUBSTEPS):
+            k1 = f(x, u)
+            k2 = f([a + h / 2 * b for a, b in zip(x, k1, strict=True)], u)
+            k3 = f([a + h / 2 * b for a, b in zip(x, k2, strict=True)], u)
+            k4 = f([a + h * b for a, b in zip(x, k3, strict=True)], u)
+            x = [a + h / 6 * (b + 2 * c + 2 * d + e)
+                 for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=True)]  # fmt: skip
+    return tuple(x)
 
 
 class SampledController:
@@ -54,6 +83,12 @@ class SampledController:
     delay_samples : int
         Computation delay d >= 0: u computed at t_k is applied from t_{k+d}.
     solver : {"closed_form", "proxsuite"}
+    margin_mode : int
+        0: the paper's QP; 1: the QP with the sampled-data margin for a hold of Ts
+        (docs/theory.md, section 5). Only the ``qp`` mode uses it.
+    predict_delay : bool
+        With d > 0, evaluate the controller at the state predicted for t_{k+d}
+        (``predict_state``) instead of the measured one.
 
     Raises
     ------
@@ -68,6 +103,8 @@ class SampledController:
         Ts: float = 1e-3,
         delay_samples: int = 0,
         solver: str = "closed_form",
+        margin_mode: int = 0,
+        predict_delay: bool = False,
     ) -> None:
         if not (isinstance(Ts, (int, float)) and math.isfinite(Ts) and Ts > 0):
             raise ValueError(f"parameter Ts (sample period) must be finite and > 0, got {Ts!r}")
@@ -79,11 +116,16 @@ class SampledController:
             raise ValueError(f"parameter delay_samples must be >= 0, got {delay_samples}")
         if mode not in MODES:
             raise ValueError(f"parameter mode must be one of {MODES}, got {mode!r}")
+        if margin_mode not in (0, 1) or isinstance(margin_mode, bool):
+            raise ValueError(f"parameter margin_mode must be 0 (off) or 1 (sampled-data "
+                             f"margin), got {margin_mode!r}")  # fmt: skip
         self.params = params
         self.mode = mode
         self.Ts = float(Ts)
         self.delay_samples = delay_samples
-        self.controller = Controller(params, mode, solver)
+        self.margin_mode = margin_mode
+        self.predict_delay = bool(predict_delay)
+        self.controller = Controller(params, mode, solver, self.Ts if margin_mode else 0.0)
         self.start_time = 0.0
         self._s: _ComponentState | None = None
 
@@ -144,10 +186,9 @@ class SampledController:
         out = {"u1": u1, "u2": u2}
         if diag is None:
             out.update(h=math.nan, B=math.nan, V=math.nan, delta1=0.0, delta2=0.0,
-                       active_set=0, safe=True)  # fmt: skip
+                       active_set=0, safe=True, margin_nu=0.0, margin_ok=True)  # fmt: skip
         else:
-            out.update(h=diag.h, B=diag.B, V=diag.V, delta1=diag.delta1, delta2=diag.delta2,
-                       active_set=diag.active_set, safe=diag.safe)  # fmt: skip
+            out.update({n: getattr(diag, n) for n in OUTPUT_NAMES[2:]})
         return out
 
     def do_step(self, t: float, h: float) -> None:
@@ -174,6 +215,12 @@ class SampledController:
                     "applying the braking fallback" if self.mode == "qp" else "B is ignored",
                 )  # fmt: skip
             s.unsafe = not sample.safe
+            if not sample.margin_ok and not s.margin_failed:
+                LOG.warning(
+                    "t = %g: the sampled-data margin cannot be met (h may reach 0 within "
+                    "the hold, or no certified input bound); applying the plain QP", s.time
+                )
+            s.margin_failed = not sample.margin_ok
         s.pending = None
         s.time = t + h
 
@@ -199,6 +246,10 @@ class SampledController:
         if any(math.isnan(v) for v in s.inputs):
             missing = [n for n, v in zip(INPUT_NAMES, s.inputs, strict=True) if math.isnan(v)]
             raise ValueError(f"inputs {missing} were never set before the sample at t = {s.time:g}")
+        d = self.delay_samples
+        if self.predict_delay and d > 0:
+            sent = [(0.0, 0.0)] * max(0, d - len(s.held)) + s.held[-d:]
+            return self.controller(predict_state(s.inputs, sent[-d:], self.Ts))
         return self.controller(s.inputs)
 
     def _held_now(self) -> tuple[float, float]:

@@ -33,6 +33,9 @@ from fmu_controller.qp import (
 MODES = ("nominal", "pmn", "qp")
 MODE_INDEX = {name: i for i, name in enumerate(MODES)}
 STATE_NAMES = ("x", "y", "theta", "v", "omega")
+#: Fixed-point iterations on the input bound of the sampled-data margin, and growth.
+MARGIN_ITERATIONS = 8
+MARGIN_GROWTH = 1.5
 SOLVERS = {"closed_form": solve_closed_form, "proxsuite": solve_proxsuite}
 
 
@@ -67,9 +70,11 @@ class ControlOutput:
     delta2: float = 0.0
     active_set: int = ACTIVE_NONE
     safe: bool = True
+    margin_nu: float = 0.0
+    margin_ok: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("u1", "u2", "h", "B", "V", "delta1", "delta2"):
+        for name in ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
 
@@ -82,18 +87,29 @@ class Controller:
     mode : {"nominal", "pmn", "qp"}
     solver : {"closed_form", "proxsuite"}
         QP solver of the ``qp`` mode.
+    margin_hold : float
+        0 (default): the paper's QP. > 0: the QP's CBF constraint carries the
+        sampled-data margin for a zero-order hold of this length (s), so that the CBF
+        condition holds over the whole hold interval (docs/theory.md, section 5).
     """
 
     def __init__(
-        self, params: ControllerParams, mode: str = "qp", solver: str = "closed_form"
+        self,
+        params: ControllerParams,
+        mode: str = "qp",
+        solver: str = "closed_form",
+        margin_hold: float = 0.0,
     ) -> None:
         if mode not in MODE_INDEX:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {tuple(SOLVERS)}, got {solver!r}")
+        if not (math.isfinite(margin_hold) and margin_hold >= 0.0):
+            raise ValueError(f"margin_hold must be finite and >= 0, got {margin_hold!r}")
         self.params = params
         self.mode = mode
         self.solver = solver
+        self.margin_hold = float(margin_hold)
         self._kernel_params = kernel_parameters(params)
 
     def kernel(self, state: Sequence[float]) -> dict[str, float]:
@@ -114,7 +130,7 @@ class Controller:
         brake = (-self.params.k_z * v, -self.params.k_omega * omega)
         safe = k["h"] > 0.0
         B = k["B"] if safe else 0.0  # B is undefined outside the safe set
-        delta, active = (0.0, 0.0), ACTIVE_NONE
+        delta, active, nu, margin_ok = (0.0, 0.0), ACTIVE_NONE, 0.0, True
         if self.mode == "nominal":
             u = (k["u1_nom"], k["u2_nom"])
         elif self.mode == "pmn":
@@ -124,11 +140,14 @@ class Controller:
             u = brake
         else:
             sol = self.solve_qp(k)
+            if self.margin_hold > 0.0:
+                sol, nu, margin_ok = self.solve_qp_with_margin(k, state, sol)
             u = (k["rho_r"] * sol.u_bar[0], sol.u_bar[1])
             delta, active = (sol.delta[0], sol.delta[1]), sol.active_set
         w = parking_weight(k["rho"], self.params.rho_min)
         u = (w * u[0] + (1 - w) * brake[0], w * u[1] + (1 - w) * brake[1])
-        return ControlOutput(u[0], u[1], k["h"], B, k["calV"], *delta, active, safe)
+        return ControlOutput(u[0], u[1], k["h"], B, k["calV"], *delta, active, safe, nu,
+                             margin_ok)  # fmt: skip
 
     def qp_data(self, k: dict[str, float]) -> tuple[np.ndarray, float, np.ndarray, float]:
         """(L1, b1, L2, b2) of the gamma-m QP (eq. QP1) from kernel outputs."""
@@ -141,6 +160,37 @@ class Controller:
     def solve_qp(self, k: dict[str, float]) -> QPSolution:
         L1, b1, L2, b2 = self.qp_data(k)
         return SOLVERS[self.solver](L1, b1, L2, b2, self.params.m)
+
+    def solve_qp_with_margin(
+        self, k: dict[str, float], state: Sequence[float], plain: QPSolution
+    ) -> tuple[QPSolution, float, bool]:
+        """The QP with the sampled-data margin (docs/theory.md, section 5).
+
+        The CBF constraint becomes Lf2 B + Lg2 B u_bar <= alpha_B / B_hi - nu_B, with
+        h_lo, B_hi, nu_B bounds over the hold interval for inputs |u_i| <= U_i. U starts
+        at |u| of the plain QP and grows until the solution satisfies its own bound
+        (certified). Returns (solution, nu_B, certified); if the margin cannot be met
+        (h_lo <= 0, no control authority, or no certified bound in MARGIN_ITERATIONS),
+        the plain QP's solution with certified = False (the documented fallback).
+        """
+        L1, b1, L2, b2 = self.qp_data(k)
+        x, y, _, v, omega = (float(s) for s in state)
+        rho_r, m = k["rho_r"], self.params.m
+        U = [abs(rho_r * plain.u_bar[0]), abs(plain.u_bar[1])]
+        for _ in range(MARGIN_ITERATIONS):
+            h_lo, B_hi, nu = _kernel.margin(x, y, v, omega, U[0], U[1], self.margin_hold,
+                                            self._kernel_params)  # fmt: skip
+            if not h_lo > 0.0:
+                break
+            b2_margin = self.params.alpha_B / B_hi - nu - k["Lf2_B"]
+            if not L2.any() and b2_margin < 0.0:
+                break
+            sol = SOLVERS[self.solver](L1, b1, L2, b2_margin, m)
+            u = (abs(rho_r * sol.u_bar[0]), abs(sol.u_bar[1]))
+            if u[0] <= U[0] * (1 + 1e-12) and u[1] <= U[1] * (1 + 1e-12):
+                return sol, float(nu), True
+            U = [MARGIN_GROWTH * max(U[i], u[i]) for i in range(2)]
+        return plain, 0.0, False
 
 
 def parking_weight(rho: float, rho_min: float) -> float:

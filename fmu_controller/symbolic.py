@@ -155,3 +155,34 @@ def kernel_expressions() -> dict[str, sp.Expr]:
 
 
 OUTPUTS = tuple(kernel_expressions().keys())
+
+
+# ---------------------------------------------------------------------------
+# Sampled-data margin of the CBF condition (docs/theory.md, section 5).
+# Over a hold interval of length T with |u1| <= U1, |u2| <= U2 the state stays in a box
+# around the sample; the expressions bound h, B and d^2/dt^2 of B's h-part over it.
+
+U1, U2, T_hold = sp.symbols("U1 U2 T_hold", nonnegative=True)
+MARGIN_INPUTS = (x, y, v, omega, U1, U2, T_hold)
+
+
+def margin_expressions() -> dict[str, sp.Expr]:
+    """Ordered name -> expression: h_lo, B_hi (bounds over the interval) and nu_B."""
+    h = h_c0 + h_cx * x + h_cy * y + h_cxx * x**2 + h_cxy * x * y + h_cyy * y**2
+    grad_norm = sp.sqrt(sp.diff(h, x) ** 2 + sp.diff(h, y) ** 2)
+    a, b, c = 2 * h_cxx, h_cxy, 2 * h_cyy  # Hessian of h, constant
+    hess_norm = sp.Abs(a + c) / 2 + sp.sqrt(((a - c) / 2) ** 2 + b**2)
+    v_hi = sp.Abs(v) + U1 * T_hold
+    omega_hi = sp.Abs(omega) + U2 * T_hold
+    dist = sp.Abs(v) * T_hold + U1 * T_hold**2 / 2  # |p(t) - p_k|
+    grad_hi = grad_norm + hess_norm * dist
+    h_lo = h - grad_norm * dist - hess_norm * dist**2 / 2
+    hdot_hi = grad_hi * v_hi
+    hddot_hi = hess_norm * v_hi**2 + grad_hi * (U1 + v_hi * omega_hi)
+    B_hi = 1 / h_lo + H_v * v_hi**2 + H_omega * omega_hi**2
+    nu_B = T_hold * (hddot_hi / h_lo**2 + 2 * hdot_hi**2 / h_lo**3
+                     + 2 * (H_v * U1**2 + H_omega * U2**2))  # fmt: skip
+    return {"h_lo": h_lo, "B_hi": B_hi, "nu_B": nu_B}
+
+
+MARGIN_OUTPUTS = tuple(margin_expressions().keys())

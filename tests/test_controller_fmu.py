@@ -17,7 +17,7 @@ from fmu_controller.fmu import fmu_name
 from fmu_controller.params import EXAMPLE1, EXAMPLE2
 
 STATE = ("x", "y", "theta", "v", "omega")
-REALS = ("u1", "u2", "h", "B", "V", "delta1", "delta2")
+REALS = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu")
 
 
 @pytest.fixture(scope="module")
@@ -28,13 +28,15 @@ def controller_fmu(fmus):
 class Slave:
     """The controller FMU through fmpy, initialized with given parameters."""
 
-    def __init__(self, path, params=EXAMPLE1, mode="qp", Ts=1e-3, delay_samples=0, log=None):
+    def __init__(self, path, params=EXAMPLE1, mode="qp", Ts=1e-3, delay_samples=0, log=None,
+                 margin_mode=0, predict_delay=False):  # fmt: skip
         self.vr = value_refs(path)
         self.log = log or Log()
         self.fmu = instantiate(path, log=self.log)
         self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.setInteger([self.vr["mode"], self.vr["delay_samples"]],
-                            [MODE_INDEX[mode], delay_samples])  # fmt: skip
+        self.fmu.setInteger([self.vr["mode"], self.vr["delay_samples"], self.vr["margin_mode"]],
+                            [MODE_INDEX[mode], delay_samples, margin_mode])  # fmt: skip
+        self.fmu.setBoolean([self.vr["predict_delay"]], [predict_delay])
         names = [fmu_name(k) for k in params.as_dict()] + ["Ts"]
         values = [*params.as_dict().values(), Ts]
         self.fmu.setReal([self.vr[n] for n in names], values)
@@ -47,7 +49,9 @@ class Slave:
     def outputs(self) -> dict:
         out = dict(zip(REALS, self.fmu.getReal([self.vr[n] for n in REALS]), strict=True))
         out["active_set"] = self.fmu.getInteger([self.vr["active_set"]])[0]
-        out["safe"] = bool(self.fmu.getBoolean([self.vr["safe"]])[0])
+        out["safe"], out["margin_ok"] = (
+            bool(b) for b in self.fmu.getBoolean([self.vr["safe"], self.vr["margin_ok"]])
+        )
         return out
 
     def do_step(self, t, h):
@@ -79,15 +83,22 @@ def test_fmu_equals_python_on_random_states(controller_fmu, params, mode):
     assert ties <= 3
 
 
-@pytest.mark.parametrize("delay_samples", [0, 1, 3])
-@pytest.mark.parametrize("substeps", [1, 4])
-def test_timing_semantics_equal_python_component(controller_fmu, delay_samples, substeps):
-    """Sample, hold and delay: the FMU and the component give the same output sequence
-    for inputs that change at every communication point (h = Ts / substeps)."""
+@pytest.mark.parametrize(
+    ("delay_samples", "substeps", "margin_mode", "predict_delay"),
+    [(0, 1, 0, False), (1, 1, 0, False), (3, 1, 0, False), (0, 4, 0, False), (1, 4, 0, False),
+     (3, 4, 0, False), (0, 1, 1, False), (1, 4, 1, False), (2, 1, 0, True), (2, 4, 1, True)],
+)  # fmt: skip
+def test_timing_semantics_equal_python_component(
+    controller_fmu, delay_samples, substeps, margin_mode, predict_delay
+):
+    """Sample, hold, delay, margin and predictor: the FMU and the component give the
+    same output sequence for inputs that change at every communication point."""
     Ts = 0.01
     h = Ts / substeps
-    slave = Slave(controller_fmu, EXAMPLE2, "qp", Ts, delay_samples)
-    python = SampledController(EXAMPLE2, "qp", Ts, delay_samples)
+    slave = Slave(controller_fmu, EXAMPLE2, "qp", Ts, delay_samples, margin_mode=margin_mode,
+                  predict_delay=predict_delay)  # fmt: skip
+    python = SampledController(EXAMPLE2, "qp", Ts, delay_samples, margin_mode=margin_mode,
+                               predict_delay=predict_delay)  # fmt: skip
     python.initialize(0.0)
     rng = np.random.default_rng(delay_samples + 10 * substeps)
     states = random_states(rng, 200, box=3.0)
@@ -170,6 +181,7 @@ BAD_PARAMETERS = [
     ("mode", 3, "mode"),
     ("delay_samples", -1, "delay_samples"),
     ("delay_samples", 1001, "delay_samples"),
+    ("margin_mode", 2, "margin_mode"),
 ]
 
 

@@ -40,6 +40,12 @@ _OUTPUTS = (
     ("V", None, "CLF calV = mu ln(V+1) + U at the last sample"),
     ("delta1", None, "QP relaxation delta_1 at the last sample"),
     ("delta2", None, "QP relaxation delta_2 at the last sample"),
+    (
+        "margin_nu",
+        None,
+        "sampled-data margin nu_B of the CBF constraint at the last sample "
+        "(0 unless margin_mode = 1 and certified)",
+    ),
 )
 
 
@@ -86,6 +92,12 @@ def variables(defaults: ControllerParams = EXAMPLE1) -> list[Variable]:
             initial="calculated", dependencies=feedthrough, initial_dependencies=feedthrough,
             description="h > 0 at the last sample",
         ),
+        Variable(
+            "margin_ok", "Boolean", causality="output", variability="discrete",
+            initial="calculated", dependencies=feedthrough, initial_dependencies=feedthrough,
+            description="false if margin_mode = 1 and the margin could not be met at the "
+            "last sample (then the plain QP was applied)",
+        ),
     ]  # fmt: skip
     params = [
         Variable(
@@ -101,6 +113,18 @@ def variables(defaults: ControllerParams = EXAMPLE1) -> list[Variable]:
             initial="exact", start=0,
             description=f"computation delay d in samples, 0..{MAX_DELAY_SAMPLES}: "
             "u computed at t_k is applied from t_(k+d)",
+        ),
+        Variable(
+            "margin_mode", "Integer", causality="parameter", variability="fixed",
+            initial="exact", start=0,
+            description="0: the paper's QP; 1: QP with the sampled-data CBF margin over a "
+            "hold of Ts (docs/theory.md, section 5)",
+        ),
+        Variable(
+            "predict_delay", "Boolean", causality="parameter", variability="fixed",
+            initial="exact", start=False,
+            description="with delay_samples > 0: evaluate the controller at the state "
+            "predicted for the time its output will act",
         ),
     ]  # fmt: skip
     params += [
@@ -157,6 +181,8 @@ def params_sources() -> tuple[str, str]:
         f"    I(VR_mode) = {MODES['qp']};",
         "    R(VR_Ts) = 1e-3;",
         "    I(VR_delay_samples) = 0;",
+        "    I(VR_margin_mode) = 0;",
+        "    B(VR_predict_delay) = fmi2False;",
         *start,
         "}",
         "",
@@ -174,6 +200,11 @@ def params_sources() -> tuple[str, str]:
         f"    if (I(VR_delay_samples) < 0 || I(VR_delay_samples) > {MAX_DELAY_SAMPLES}) {{",
         f'        logError(comp, "parameter delay_samples must be in 0..{MAX_DELAY_SAMPLES}, '
         'got %d.", I(VR_delay_samples));',
+        "        return fmi2Error;",
+        "    }",
+        "    if (I(VR_margin_mode) < 0 || I(VR_margin_mode) > 1) {",
+        '        logError(comp, "parameter margin_mode must be 0 (off) or 1 (sampled-data '
+        'margin), got %d.", I(VR_margin_mode));',
         "        return fmi2Error;",
         "    }",
         *checks,
@@ -204,8 +235,8 @@ typedef struct {{
     double held[2 * (MAX_DELAY_SAMPLES + 1)];
     double pending[2];        /* u_k evaluated at a due communication point */
     int pendingValid;
-    double last[5];           /* h, B, V, delta1, delta2 of the last sample */
-    int lastActiveSet, lastSafe, wasUnsafe;
+    double last[6];           /* h, B, V, delta1, delta2, margin_nu of the last sample */
+    int lastActiveSet, lastSafe, wasUnsafe, lastMarginOk, marginFailed;
 }} ModelUserData;
 """
 

@@ -110,3 +110,45 @@ void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS
     out[21] = 2*H_omega*omega;
     out[22] = alpha_B/t43;
 }
+
+void ctl_margin(const double in[CTL_N_MARGIN_INPUTS], const double par[CTL_N_PARAMETERS],
+                double out[CTL_N_MARGIN_OUTPUTS])
+{
+    const double x = in[0];
+    const double y = in[1];
+    const double v = in[2];
+    const double omega = in[3];
+    const double U1 = in[4];
+    const double U2 = in[5];
+    const double T_hold = in[6];
+    const double H_v = par[8];
+    const double H_omega = par[9];
+    const double h_c0 = par[11];
+    const double h_cx = par[12];
+    const double h_cy = par[13];
+    const double h_cxx = par[14];
+    const double h_cxy = par[15];
+    const double h_cyy = par[16];
+    const double t0 = h_cx*x;
+    const double t1 = h_cy*y;
+    const double t2 = h_cxy*y;
+    const double t3 = t2*x;
+    const double t4 = h_cxx*((x)*(x));
+    const double t5 = h_cyy*((y)*(y));
+    const double t6 = T_hold*U1;
+    const double t7 = fabs(v);
+    const double t8 = t6 + 2*t7;
+    const double t9 = sqrt(((h_cxy)*(h_cxy)) + ((h_cxx - h_cyy)*(h_cxx - h_cyy))) + fabs(h_cxx + h_cyy);
+    const double t10 = ((T_hold)*(T_hold))*((t8)*(t8))*t9;
+    const double t11 = sqrt(((h_cx + 2*h_cxx*x + t2)*(h_cx + 2*h_cxx*x + t2)) + ((h_cxy*x + h_cy + 2*h_cyy*y)*(h_cxy*x + h_cy + 2*h_cyy*y)));
+    const double t12 = T_hold*t8;
+    const double t13 = t11*t12;
+    const double t14 = T_hold*U2 + fabs(omega);
+    const double t15 = t6 + t7;
+    const double t16 = ((t15)*(t15));
+    const double t17 = 8*h_c0 + 8*t0 + 8*t1 - t10 - 4*t13 + 8*t3 + 8*t4 + 8*t5;
+    const double t18 = 2*t11 + t12*t9;
+    out[0] = h_c0 + t0 + t1 - 1.0/8.0*t10 - 1.0/2.0*t13 + t3 + t4 + t5;
+    out[1] = H_omega*((t14)*(t14)) + H_v*t16 + 8/t17;
+    out[2] = 2*T_hold*(H_omega*((U2)*(U2)) + H_v*((U1)*(U1)) + 128*t16*((t18)*(t18))/((t17)*(t17)*(t17)) + 16*(2*t16*t9 + t18*(U1 + t14*t15))/((t17)*(t17)));
+}

@@ -5,6 +5,8 @@
 #define CTL_N_INPUTS 8
 #define CTL_N_PARAMETERS 20
 #define CTL_N_OUTPUTS 23
+#define CTL_N_MARGIN_INPUTS 7
+#define CTL_N_MARGIN_OUTPUTS 3
 #define CTL_IN_rho 0
 #define CTL_IN_phi 1
 #define CTL_IN_alpha 2
@@ -56,6 +58,16 @@
 #define CTL_OUT_Lg2_B_1 20
 #define CTL_OUT_Lg2_B_2 21
 #define CTL_OUT_alpha_B_term 22
+#define CTL_MIN_x 0
+#define CTL_MIN_y 1
+#define CTL_MIN_v 2
+#define CTL_MIN_omega 3
+#define CTL_MIN_U1 4
+#define CTL_MIN_U2 5
+#define CTL_MIN_T_hold 6
+#define CTL_MOUT_h_lo 0
+#define CTL_MOUT_B_hi 1
+#define CTL_MOUT_nu_B 2
 
 double ctl_sinc(double s);
 double ctl_dsinc(double s);
@@ -64,5 +76,8 @@ void ctl_lyapunov_P(double lam, double k_rho, double k_alpha, double P[3]);
 /* Every output of symbolic.kernel_expressions(). */
 void ctl_kernel(const double in[CTL_N_INPUTS], const double par[CTL_N_PARAMETERS],
                 double out[CTL_N_OUTPUTS]);
+/* symbolic.margin_expressions(): h_lo, B_hi, nu_B over a hold interval. */
+void ctl_margin(const double in[CTL_N_MARGIN_INPUTS],
+                const double par[CTL_N_PARAMETERS], double out[CTL_N_MARGIN_OUTPUTS]);
 
 #endif

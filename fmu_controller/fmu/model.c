@@ -19,6 +19,9 @@
 #define MODE_NOMINAL 0
 #define MODE_PMN 1
 #define MODE_QP 2
+#define MARGIN_ITERATIONS 8 /* controllers.py: MARGIN_ITERATIONS, MARGIN_GROWTH */
+#define MARGIN_GROWTH 1.5
+#define PREDICT_SUBSTEPS 8 /* component.py: PREDICT_SUBSTEPS */
 
 static double wrapAngle(double a)
 {
@@ -34,8 +37,10 @@ void setStartValues(ModelInstance *comp)
     R(VR_x) = 0.0; R(VR_y) = 0.0; R(VR_theta) = 0.0; R(VR_v) = 0.0; R(VR_omega) = 0.0;
     R(VR_u1) = 0.0; R(VR_u2) = 0.0;
     R(VR_h) = 0.0; R(VR_B) = 0.0; R(VR_V) = 0.0; R(VR_delta1) = 0.0; R(VR_delta2) = 0.0;
+    R(VR_margin_nu) = 0.0;
     I(VR_active_set) = 0;
     B(VR_safe) = fmi2True;
+    B(VR_margin_ok) = fmi2True;
     memset(&comp->d.user, 0, sizeof(comp->d.user));
 }
 
@@ -46,14 +51,15 @@ fmi2Status validateParameters(ModelInstance *comp)
     comp->d.user.nextSample = 0;
     comp->d.user.nHeld = 0;
     comp->d.user.wasUnsafe = 0;
+    comp->d.user.marginFailed = 0;
     return fmi2OK;
 }
 
 /* ---- one evaluation of the controller (controllers.py: Controller.__call__) ---- */
 
 typedef struct {
-    double u1, u2, h, B, V, delta1, delta2;
-    int activeSet, safe;
+    double u1, u2, h, B, V, delta1, delta2, marginNu;
+    int activeSet, safe, marginOk;
 } Evaluation;
 
 /* qp.py: solve_closed_form. Returns 0 if no active set satisfies the KKT conditions. */
@@ -102,21 +108,93 @@ static double parkingWeight(double rho, double rho_min)
     return fmin(1.0, fmax(0.0, rho / rho_min - 1.0));
 }
 
-static int evaluateLaw(ModelInstance *comp, Evaluation *e, double *rho_out);
+static int evaluateLaw(ModelInstance *comp, const double s[5], Evaluation *e, double *rho_out);
+static void heldBack(ModelInstance *comp, int back, double u[2]);
 
+/* component.py: predict_state -- RK4, PREDICT_SUBSTEPS steps per held input. */
+static void plantRhs(const double q[5], const double u[2], double dq[5])
+{
+    dq[0] = q[3] * cos(q[2]);
+    dq[1] = q[3] * sin(q[2]);
+    dq[2] = q[4];
+    dq[3] = u[0];
+    dq[4] = u[1];
+}
+
+static void predictState(ModelInstance *comp, double s[5])
+{
+    const int d = I(VR_delay_samples);
+    const double h = R(VR_Ts) / PREDICT_SUBSTEPS;
+    for (int back = d; back >= 1; back--) { /* u_{k-d} .. u_{k-1}, oldest first */
+        double u[2];
+        heldBack(comp, back, u);
+        for (int n = 0; n < PREDICT_SUBSTEPS; n++) {
+            double k1[5], k2[5], k3[5], k4[5], q[5];
+            plantRhs(s, u, k1);
+            for (int i = 0; i < 5; i++) q[i] = s[i] + h / 2 * k1[i];
+            plantRhs(q, u, k2);
+            for (int i = 0; i < 5; i++) q[i] = s[i] + h / 2 * k2[i];
+            plantRhs(q, u, k3);
+            for (int i = 0; i < 5; i++) q[i] = s[i] + h * k3[i];
+            plantRhs(q, u, k4);
+            for (int i = 0; i < 5; i++)
+                s[i] = s[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+        }
+    }
+}
+
+/* controllers.py: Controller.__call__ at the measured (or predicted) state. */
 static int evaluate(ModelInstance *comp, Evaluation *e)
 {
-    double rho, w;
-    if (!evaluateLaw(comp, e, &rho)) return 0;
+    double rho, w, s[5];
+    s[0] = R(VR_x); s[1] = R(VR_y); s[2] = R(VR_theta); s[3] = R(VR_v); s[4] = R(VR_omega);
+    if (B(VR_predict_delay) && I(VR_delay_samples) > 0) predictState(comp, s);
+    if (!evaluateLaw(comp, s, e, &rho)) return 0;
     w = parkingWeight(rho, R(VR_rho_min));
-    e->u1 = w * e->u1 + (1.0 - w) * (-R(VR_k_z) * R(VR_v));
-    e->u2 = w * e->u2 + (1.0 - w) * (-R(VR_k_omega) * R(VR_omega));
+    e->u1 = w * e->u1 + (1.0 - w) * (-R(VR_k_z) * s[3]);
+    e->u2 = w * e->u2 + (1.0 - w) * (-R(VR_k_omega) * s[4]);
     return 1;
 }
 
-static int evaluateLaw(ModelInstance *comp, Evaluation *e, double *rho_out)
+/* controllers.py: Controller.solve_qp_with_margin. Returns 1 if certified (then ubar,
+ * delta, activeSet and nu hold the tightened solution), 0 to keep the plain one. */
+static int solveWithMargin(ModelInstance *comp, const double s[5], const double *par,
+                           const double *k, double rho_r, const double L1[2], double b1,
+                           const double L2[2], double ubar[2], double delta[2], int *activeSet,
+                           double *nu)
 {
-    const double x = R(VR_x), y = R(VR_y), theta = R(VR_theta), v = R(VR_v), omega = R(VR_omega);
+    double U[2], in[CTL_N_MARGIN_INPUTS], mo[CTL_N_MARGIN_OUTPUTS];
+    U[0] = fabs(rho_r * ubar[0]);
+    U[1] = fabs(ubar[1]);
+    for (int it = 0; it < MARGIN_ITERATIONS; it++) {
+        double ub[2], dl[2], b2m, u0, u1;
+        int as;
+        in[CTL_MIN_x] = s[0]; in[CTL_MIN_y] = s[1]; in[CTL_MIN_v] = s[3];
+        in[CTL_MIN_omega] = s[4]; in[CTL_MIN_U1] = U[0]; in[CTL_MIN_U2] = U[1];
+        in[CTL_MIN_T_hold] = R(VR_Ts);
+        ctl_margin(in, par, mo);
+        if (!(mo[CTL_MOUT_h_lo] > 0.0)) break;
+        b2m = R(VR_alpha_B) / mo[CTL_MOUT_B_hi] - mo[CTL_MOUT_nu_B] - k[CTL_OUT_Lf2_B];
+        if (L2[0] == 0.0 && L2[1] == 0.0 && b2m < 0.0) break;
+        if (!solveQP(L1, b1, L2, b2m, R(VR_m), ub, dl, &as)) break;
+        u0 = fabs(rho_r * ub[0]);
+        u1 = fabs(ub[1]);
+        if (u0 <= U[0] * (1.0 + 1e-12) && u1 <= U[1] * (1.0 + 1e-12)) {
+            ubar[0] = ub[0]; ubar[1] = ub[1]; delta[0] = dl[0]; delta[1] = dl[1];
+            *activeSet = as;
+            *nu = mo[CTL_MOUT_nu_B];
+            return 1;
+        }
+        U[0] = MARGIN_GROWTH * fmax(U[0], u0);
+        U[1] = MARGIN_GROWTH * fmax(U[1], u1);
+    }
+    return 0;
+}
+
+/* The control law at state s = (x, y, theta, v, omega), before the parking blend. */
+static int evaluateLaw(ModelInstance *comp, const double s[5], Evaluation *e, double *rho_out)
+{
+    const double x = s[0], y = s[1], theta = s[2], v = s[3], omega = s[4];
     const double rho = hypot(x, y), phi = atan2(y, x);
     const double rho_r = fmax(rho, R(VR_rho_min));
     double in[CTL_N_INPUTS], par[CTL_N_PARAMETERS], k[CTL_N_OUTPUTS];
@@ -131,6 +209,7 @@ static int evaluateLaw(ModelInstance *comp, Evaluation *e, double *rho_out)
     *rho_out = rho;
 
     memset(e, 0, sizeof(*e));
+    e->marginOk = 1;
     e->h = k[CTL_OUT_h];
     e->safe = e->h > 0.0;
     e->B = e->safe ? k[CTL_OUT_B] : 0.0; /* B is undefined outside the safe set */
@@ -165,6 +244,9 @@ static int evaluateLaw(ModelInstance *comp, Evaluation *e, double *rho_out)
             logError(comp, "gamma-m QP infeasible at t = %g (x = %g, y = %g).", comp->d.time, x, y);
             return 0;
         }
+        if (I(VR_margin_mode) == 1)
+            e->marginOk = solveWithMargin(comp, s, par, k, rho_r, L1, b1, L2, ubar, delta,
+                                          &e->activeSet, &e->marginNu);
         e->u1 = rho_r * ubar[0];
         e->u2 = ubar[1];
         e->delta1 = delta[0];
@@ -212,15 +294,17 @@ void calculateValues(ModelInstance *comp)
         s->pending[1] = e.u2;
         s->pendingValid = 1;
         R(VR_h) = e.h; R(VR_B) = e.B; R(VR_V) = e.V;
-        R(VR_delta1) = e.delta1; R(VR_delta2) = e.delta2;
+        R(VR_delta1) = e.delta1; R(VR_delta2) = e.delta2; R(VR_margin_nu) = e.marginNu;
         I(VR_active_set) = e.activeSet;
         B(VR_safe) = e.safe ? fmi2True : fmi2False;
+        B(VR_margin_ok) = e.marginOk ? fmi2True : fmi2False;
     } else {
         s->pendingValid = 0;
         R(VR_h) = s->last[0]; R(VR_B) = s->last[1]; R(VR_V) = s->last[2];
-        R(VR_delta1) = s->last[3]; R(VR_delta2) = s->last[4];
+        R(VR_delta1) = s->last[3]; R(VR_delta2) = s->last[4]; R(VR_margin_nu) = s->last[5];
         I(VR_active_set) = s->lastActiveSet;
         B(VR_safe) = s->lastSafe ? fmi2True : fmi2False;
+        B(VR_margin_ok) = s->lastMarginOk ? fmi2True : fmi2False;
     }
     if (back == 0) {
         R(VR_u1) = s->pending[0];
@@ -252,9 +336,16 @@ fmi2Status doStep(ModelInstance *comp, fmi2Real t, fmi2Real h)
         if (s->nHeld < size) s->nHeld++;
     }
     s->last[0] = R(VR_h); s->last[1] = R(VR_B); s->last[2] = R(VR_V);
-    s->last[3] = R(VR_delta1); s->last[4] = R(VR_delta2);
+    s->last[3] = R(VR_delta1); s->last[4] = R(VR_delta2); s->last[5] = R(VR_margin_nu);
     s->lastActiveSet = I(VR_active_set);
     s->lastSafe = B(VR_safe) == fmi2True;
+    s->lastMarginOk = B(VR_margin_ok) == fmi2True;
+    const int marginLost = !s->lastMarginOk && !s->marginFailed;
+    if (marginLost)
+        logWarning(comp, "t = %g: the sampled-data margin cannot be met (h may reach 0 within "
+                         "the hold, or no certified input bound); applying the plain QP.",
+                   comp->d.time);
+    s->marginFailed = !s->lastMarginOk;
     const int entered = !s->lastSafe && !s->wasUnsafe;
     if (entered)
         logWarning(comp, "t = %g: measured state outside the safe set (h = %g <= 0); "
@@ -263,5 +354,5 @@ fmi2Status doStep(ModelInstance *comp, fmi2Real t, fmi2Real h)
                                          : "the control law ignores B");
     s->wasUnsafe = !s->lastSafe;
     s->nextSample++;
-    return entered ? fmi2Warning : fmi2OK;
+    return entered || marginLost ? fmi2Warning : fmi2OK;
 }
