@@ -210,7 +210,7 @@ def _fail(command: str, exc: BaseException, code: int) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     """One co-simulation: result.csv, summary.json and figures into ``args.out``."""
-    from cosim.master import CosimError, FMULoadError
+    from cosim.master import CosimError, FMUCallError, FMULoadError
     from cosim.run import run_scenario, write_run
     from cosim.scenarios import load_scenario
 
@@ -234,10 +234,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
             step_size=args.step_size,
             plant_overrides=dict(_parse_assignment(a) for a in args.plant_param),
         )
-    except FMULoadError as exc:
+    except (FMULoadError, FMUCallError) as exc:
         return _fail("run", exc, 1)
     except (ValueError, CosimError) as exc:
         return _fail("run", exc, 2)
+    except Exception as exc:  # e.g. a failing FMU build: a message, not a traceback
+        return _fail("run", f"{type(exc).__name__}: {exc}", 1)
     try:
         paths = write_run(Path(args.out), run, figures=not args.no_figures)
     except OSError as exc:
@@ -313,14 +315,13 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     """Both examples, three controllers, sampled vs continuous: out/report.md."""
-    from cosim.master import CosimError
     from cosim.report import run_demo
 
     try:
         run_demo(args.out, periods=args.ts, fmu_dir=args.fmu_dir, jobs=args.jobs,
                  stop_time=args.stop_time)  # fmt: skip
-    except (ValueError, CosimError, OSError) as exc:
-        return _fail("demo", exc, 1)
+    except Exception as exc:  # a message naming the problem, not a traceback
+        return _fail("demo", f"{type(exc).__name__}: {exc}", 1)
     return 0
 
 

@@ -28,13 +28,16 @@ Coupling order, at every t_n::
     (5) record every variable of both FMUs at t_n
     (6) doStep controller and plant over [t_n, t_n + h]   (not after the last point)
 
-Timing diagram (K = 2 steps per sample, d = 1, L = 1)::
+Timing diagram (K = 2 steps per sample, d = 1, L = 1; the plant input is held over
+[t_n, t_n+1))::
 
-    t_n      0    1    2    3    4    5    6    7    8      (units of h)
-    sample   y0        y1        y2        y3        y4     controller samples, Ts = 2h
-    u(t_n)   0    0    u0   u0   u1   u1   u2   u2   u3     controller output (hold, d = 1)
-    plant    0    0    0    u0   u0   u1   u1   u2   u2     plant input (latency L = 1)
-                       |<-------- d Ts + L h = 3h ->|
+    n (t = n h)  0     1     2     3     4     5     6     7     8
+    sample k     0           1           2           3           4
+    measured     y0          y1          y2          y3          y4
+    controller   0     0     u0    u0    u1    u1    u2    u2    u3
+    plant input  0     0     0     u0    u0    u1    u1    u2    u2
+                 ^-----------------^
+                 u0 = K(y0), computed at t_0, reaches the plant at t_3 = d Ts + L h later
 
 Errors
 ------

@@ -179,6 +179,8 @@ def run_scenario(
             plant_values=plant_values(scenario) | dict(plant_overrides or {}),
         )
     except FMUCallError as exc:
+        if exc.result is None:  # refused before the run started: nothing to write
+            raise
         cosim = exc.result
     summary = run_summary(
         scenario,

@@ -125,6 +125,15 @@ def test_broken_fmu_names_the_file_and_leaves_old_results(fmus, tmp_path, capsys
     assert (out / "result.csv").read_text() == "old\n"  # completely or not at all
 
 
+def test_fmu_refusing_a_value_at_initialization(fmus, tmp_path, capsys):
+    code, _, err = _run(capsys, tmp_path / "out", "--scenario", "example1",
+                        "--plant-param", "integratorTolerance=1.0")  # fmt: skip
+    assert code == 1 and "Traceback" not in err
+    assert "plant FMU" in err and "fmi2ExitInitializationMode returned Error at t = 0 s" in err
+    assert "integratorTolerance = 1 is out of range" in err
+    assert not (tmp_path / "out" / "result.csv").exists()
+
+
 def test_fmu_error_mid_run_writes_partial_results(fmus, tmp_path, capsys):
     """Nominal at Ts = 0.5 s is unstable: the plant FMU fails at t = 3.5 s."""
     out = tmp_path / "out"
