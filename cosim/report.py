@@ -28,7 +28,6 @@ EXAMPLES = ("example1", "example2")
 CONTROLLERS = ("nominal", "pmn", "qp")
 #: Sample periods of the demo: near-continuous, the default, and one where it breaks.
 DEMO_PERIODS = (0.001, 0.01, 0.02)
-DEFAULT_TS = 0.01
 #: Plant communication step of the demo runs (s): every Ts is a multiple of it.
 DEMO_STEP = 0.001
 TABLE_KEYS = ("min_h", "t_violation", "converged", "final_rho", "t_rho_001",
@@ -286,18 +285,18 @@ sampling does to the continuous-time guarantee.
 Co-simulations at Ts = {ms} (no extra delay or latency) beside the continuous-time
 reference (solve_ivp DOP853, rtol 1e-10). Initial states and gains are the paper's
 (`cosim/scenarios/example1.toml`, `example2.toml`); Example 1 runs {e1.stop_time:g} s,
-Example 2 {e2.stop_time:g} s.
+Example 2 {e2.stop_time:g} s. In short:
+
+{notes}
 
 {summary_table(references, runs)}
 
 How to read the table: **min h** is the smallest value of h along the plant trajectory
 (negative = the robot left the safe set; "first h <= 0" is when). **converged** means
 rho = sqrt(x^2 + y^2) < 0.001 m at the end; **rho < 0.01 at** is the settling time.
-**max abs u1/u2** show the effort (and chattering) of each controller.
-
-What the numbers say:
-
-{notes}
+**max abs u1/u2** show the effort (and chattering) of each controller. The summaries
+are computed on the plant trajectory at every 1 ms communication point, between samples
+too; every row has its `result.csv` and `summary.json` under `runs/`.
 
 ## Figures
 
