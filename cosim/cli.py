@@ -174,12 +174,12 @@ def _add_sweep(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_study(args: argparse.Namespace) -> int:
     """The default sweep and docs/sample-rate-study.md."""
-    from cosim.study import prepare_runner, study_grid, write_study, write_sweep
+    from cosim.study import prepare_runner, study_configs, write_study, write_sweep
     from cosim.sweep import run_sweep
 
     run, versions = prepare_runner(args.fmu_dir)
     out = Path(args.out)
-    result = run_sweep(study_grid().configs(), args.cache or out / "cache", jobs=args.jobs,
+    result = run_sweep(study_configs(), args.cache or out / "cache", jobs=args.jobs,
                        progress=not args.quiet, versions=versions, run=run)  # fmt: skip
     write_sweep(out, result.rows)
     n_runs = len(result.rows) - result.cached

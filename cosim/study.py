@@ -233,12 +233,19 @@ STUDY_TS = (5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
 STUDY_DELAYS = (0, 1, 2)
 
 
-def study_grid():
+def study_configs():
+    """The default study: the paper's three controllers over Ts x d, the robust QP
+    variants, and the continuous-time references (Ts = 0); most expensive first."""
     from cosim.sweep import RunConfig, SweepGrid
 
-    grid = SweepGrid(Ts=STUDY_TS, delay_samples=STUDY_DELAYS)
-    grid.extra = [RunConfig(sc, ctl, 0.0) for sc in grid.scenarios for ctl in grid.controllers]
-    return grid
+    base = SweepGrid(Ts=STUDY_TS, delay_samples=STUDY_DELAYS)
+    margin = SweepGrid(controllers=["qp"], Ts=STUDY_TS, delay_samples=STUDY_DELAYS,
+                       margin_modes=[1])  # fmt: skip
+    predict = SweepGrid(controllers=["qp"], Ts=STUDY_TS, delay_samples=STUDY_DELAYS[1:],
+                        margin_modes=[0, 1], predict_delay=[True])  # fmt: skip
+    refs = [RunConfig(sc, ctl, 0.0) for sc in base.scenarios for ctl in base.controllers]
+    configs = base.configs() + margin.configs() + predict.configs()
+    return refs + sorted(configs, key=lambda c: c.Ts)
 
 
 def fmu_versions(fmus: dict[str, Path]) -> str:

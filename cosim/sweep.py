@@ -62,8 +62,11 @@ class RunConfig:
     predict_delay: bool = False
 
     def key(self, versions: str = "") -> str:
-        """SHA-256 of the configuration, the FMU versions and CACHE_VERSION."""
-        text = json.dumps([asdict(self), versions, CACHE_VERSION], sort_keys=True)
+        """SHA-256 of the configuration, the scenario it resolves to (so an edited
+        scenario file is a new run), the FMU versions and CACHE_VERSION."""
+        sc = asdict(self.scenario_object())
+        sc.pop("source", None)
+        text = json.dumps([asdict(self), sc, versions, CACHE_VERSION], sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def plant_steps_per_sample(self) -> int:
