@@ -158,14 +158,18 @@ def _num(value) -> float:
 
 
 # -- findings -------------------------------------------------------------------------------
+def _series(rows, scenario: str, ctl: str, delay: int) -> list[dict[str, Any]]:
+    """The grid runs of one variant and delay (no latency, default eps), by Ts."""
+    return sorted((r for r in _nominal_ic(rows) if r["scenario"] == scenario
+                   and variant(r) == ctl and r["delay_samples"] == delay
+                   and not r.get("latency_steps") and r.get("eps") is None),
+                  key=lambda r: r["Ts"])  # fmt: skip
+
+
 def largest_safe_ts(rows, scenario: str, ctl: str, delay: int) -> tuple[float | None, float | None]:
     """(largest Ts with every smaller-or-equal Ts safe, smallest Ts that violated)."""
-    sel = sorted((r for r in _nominal_ic(rows) if r["scenario"] == scenario
-                  and variant(r) == ctl and r["delay_samples"] == delay
-                  and not r.get("latency_steps") and r.get("eps") is None),
-                 key=lambda r: r["Ts"])  # fmt: skip
     safe = None
-    for r in sel:
+    for r in _series(rows, scenario, ctl, delay):
         if r["violated"] or not r.get("complete", True):
             return safe, r["Ts"]
         safe = r["Ts"]
@@ -173,12 +177,9 @@ def largest_safe_ts(rows, scenario: str, ctl: str, delay: int) -> tuple[float | 
 
 
 def largest_converging_ts(rows, scenario: str, ctl: str, delay: int) -> float | None:
-    sel = sorted((r for r in _nominal_ic(rows) if r["scenario"] == scenario
-                  and variant(r) == ctl and r["delay_samples"] == delay
-                  and not r.get("latency_steps") and r.get("eps") is None),
-                 key=lambda r: r["Ts"])  # fmt: skip
+    """Largest Ts with every smaller-or-equal Ts parked (rho < 1e-3 at the stop time)."""
     best = None
-    for r in sel:
+    for r in _series(rows, scenario, ctl, delay):
         if not r["converged"]:
             return best
         best = r["Ts"]
