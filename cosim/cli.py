@@ -24,13 +24,14 @@ def _add_build(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_reference(args: argparse.Namespace) -> int:
     """Continuous-time reference run: figures and summary.json into ``args.out``."""
-    import json
 
     import numpy as np
 
     from cosim.metrics import SUMMARY_KEYS
-    from cosim.plots import Trace, save_figures
+    from cosim.plots import Trace
     from cosim.reference import SimulationError, simulate_reference
+    from cosim.results import atomic_writer, write_json
+    from cosim.run import save_figures_atomically
     from cosim.scenarios import load_scenario
 
     try:
@@ -51,20 +52,13 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         print(f"cosim reference: simulation failed: {exc}", file=sys.stderr)
         return 1
     out = Path(args.out)
-    figures = save_figures(
-        [Trace.of(result)],
-        scenario.params,
-        out,
+    figures = save_figures_atomically(
+        [Trace.of(result)], scenario, out,
         title=f"{scenario.name}, {scenario.controller} (continuous)",
-    )
-    np.savez_compressed(
-        out / "reference.npz",
-        t=result.t,
-        states=result.states,
-        u=result.u,
-        h=result.h,
-        **result.diagnostics,
-    )
+    )  # fmt: skip
+    with atomic_writer(out / "reference.npz", "wb") as f:
+        np.savez_compressed(f, t=result.t, states=result.states, u=result.u, h=result.h,
+                            **result.diagnostics)  # fmt: skip
     summary = result.summary() | {
         "params": scenario.params.as_dict(),
         "initial_state": list(scenario.initial_state),
@@ -72,7 +66,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         "t_events": result.t_events,
         "figures": {k: str(v) for k, v in figures.items()},
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_json(out / "summary.json", summary)
     for key in SUMMARY_KEYS:
         print(f"{key}: {summary[key]}")
     print(f"wrote {out / 'summary.json'}")
