@@ -218,7 +218,8 @@ class SampledController:
             if not sample.margin_ok and not s.margin_failed:
                 LOG.warning(
                     "t = %g: the sampled-data margin cannot be met (h may reach 0 within "
-                    "the hold, or no certified input bound); applying the plain QP", s.time
+                    "the hold, or no certified input bound); applying the plain QP",
+                    s.time,
                 )
             s.margin_failed = not sample.margin_ok
         s.pending = None
