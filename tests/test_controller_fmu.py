@@ -284,3 +284,18 @@ def test_component_logs_entering_unsafe_set(caplog):
             comp.set_inputs(s)
             comp.do_step(n * 1e-3, 1e-3)
     assert len([r for r in caplog.records if "outside the safe set" in r.message]) == 1
+
+
+def test_fmutool_check(controller_fmu):
+    """The second, independent validator (fmu-manipulation-toolbox)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(sys.executable).parent / "fmutool"
+    if not tool.exists():
+        pytest.skip("fmutool not installed")
+    res = subprocess.run([str(tool), "-input", str(controller_fmu), "-check"],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    text = res.stdout + res.stderr
+    assert "compliant with FMI-2.0" in text and "No semantic error" in text, text
