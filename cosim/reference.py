@@ -31,6 +31,8 @@ RTOL = 1e-10
 ATOL = 1e-10
 METHOD = "DOP853"
 DT_OUT = 1e-3
+#: Below this rho the closed loop is stiff; the reference switches to Radau.
+RHO_STIFF = 1e-4
 DIAGNOSTICS = ("rho", "phi", "alpha", "B", "V", "active_set", "delta1", "delta2")
 
 
@@ -184,24 +186,45 @@ def simulate_reference(
     for event in (h_zero, rho_settle):
         event.direction = -1
         event.terminal = False
+
+    def rho_stiff(t: float, s: np.ndarray) -> float:
+        return math.hypot(s[0], s[1]) - RHO_STIFF
+
+    rho_stiff.direction = -1
+    rho_stiff.terminal = True
     grid = output_grid(scenario.stop_time, dt_out)
+    rhs = closed_loop_rhs(controller)
     start = time.perf_counter()
-    sol = solve_ivp(
-        closed_loop_rhs(controller),
-        (0.0, scenario.stop_time),
-        np.asarray(scenario.initial_state, dtype=float),
-        method=method,
-        t_eval=grid,
-        events=(h_zero, rho_settle),
-        rtol=rtol,
-        atol=atol,
-    )
+    t0, y0 = 0.0, np.asarray(scenario.initial_state, dtype=float)
+    ts, ys, events, nfev, methods = [], [], ([], []), 0, []
+    # Phase 1 with ``method``; once rho < RHO_STIFF the polar law (rates ~ v / rho)
+    # turns stiff, and Radau finishes the run (docs/examples.md, "accuracy").
+    for phase_method, phase_events in ((method, (h_zero, rho_settle, rho_stiff)),
+                                       ("Radau", (h_zero, rho_settle))):  # fmt: skip
+        sol = solve_ivp(rhs, (t0, scenario.stop_time), y0, method=phase_method,
+                        t_eval=grid[grid >= t0], events=phase_events, rtol=rtol,
+                        atol=atol)  # fmt: skip
+        nfev += int(sol.nfev)
+        methods.append(phase_method)
+        if sol.status < 0:
+            raise SimulationError(
+                f"{scenario.name}/{scenario.controller}: integration failed at "
+                f"t = {sol.t[-1] if sol.t.size else t0:.9g} s: {sol.message}"
+            )
+        ts.append(sol.t)
+        ys.append(sol.y)
+        for i in range(2):
+            events[i].extend(float(x) for x in sol.t_events[i])
+        if sol.status == 0:  # reached the stop time
+            break
+        t0, y0 = float(sol.t_events[2][0]), sol.y_events[2][0]
     wall = time.perf_counter() - start
-    if sol.status != 0:
-        raise SimulationError(
-            f"{scenario.name}/{scenario.controller}: integration failed at "
-            f"t = {sol.t[-1] if sol.t.size else 0.0:.9g} s: {sol.message}"
-        )
+    t_all = np.concatenate(ts)
+    keep = np.concatenate([[True], np.diff(t_all) > 0])  # a grid point on the switch
+    sol.t, sol.y = t_all[keep], np.concatenate(ys, axis=1)[:, keep]
+    sol.t_events = events
+    sol.nfev = nfev
+    sol.message = "; ".join(methods)
     states = sol.y.T.copy()
     u, h, diagnostics = evaluate_along(controller, states)
     return ReferenceResult(
@@ -216,11 +239,11 @@ def simulate_reference(
             "rho_settle": tuple(float(x) for x in sol.t_events[1]),
         },
         solver={
-            "method": method,
+            "method": method if len(methods) == 1 else "+".join(methods),
             "rtol": rtol,
             "atol": atol,
             "nfev": int(sol.nfev),
-            "status": int(sol.status),
+            "status": 0,
             "message": str(sol.message),
             "wall_time": wall,
         },

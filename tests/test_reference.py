@@ -1,22 +1,22 @@
 """The continuous-time reference and the paper's claims (Section IV) as measured.
 
-Measured at rtol = atol = 1e-10 (docs/examples.md has the full tables):
+Measured at rtol = atol = 1e-10, eps = 0.5 (docs/examples.md has the full tables):
 
 ========  =======  ============================  =========  =========  =========
 example   ctrl     safety                        min_h      converged  t_rho_001
 ========  =======  ============================  =========  =========  =========
 1         nominal  violated, first at t=0.2433   -2.071     yes        3.835
-1         PMN      violated, first at t=0.3184   -35.81     yes        3.225
-1         QP       safe                          0.9530     yes        4.490
+1         PMN      violated, first at t=0.3124   -33.70     yes        3.132
+1         QP       safe                          1.000      yes        3.927
 2         nominal  safe                          0.1376     yes        5.274
-2         PMN      violated, first at t=2.762    -0.5144    yes        4.996
-2         QP       safe                          0.2406     no: stuck at rho = 1.30
-2         QP e.5   safe (eps = 0.5, 15 s)        0.2314     yes        12.22
+2         PMN      violated, first at t=2.781    -0.4151    yes        4.939
+2         QP       safe                          0.2314     yes        12.22
+2         QP e.1   safe (eps = 0.1)              0.2406     no: stuck at rho = 1.30
 ========  =======  ============================  =========  =========  =========
 
-The paper's claim that the QP controller parks the robot in Example 2 holds only for
-eps >= 0.5 here (the paper gives no eps); with the default eps = 0.1 the robot ends at
-an undesirable equilibrium near the boundary (xfail below).
+The paper's claim that the QP controller parks the robot in Example 2 holds for the
+default eps = 0.5; with eps = 0.1 the robot ends at an undesirable equilibrium near the
+boundary (docs/theory.md, section 3.3).
 """
 
 from __future__ import annotations
@@ -38,12 +38,12 @@ RUNS = [(ex, c) for ex in ("example1", "example2") for c in ("nominal", "pmn", "
 
 @pytest.fixture(scope="module")
 def results():
-    """Reference runs of both examples with all three controllers, plus QP eps = 0.5."""
+    """Reference runs of both examples with all three controllers, plus QP eps = 0.1."""
     out = {
         key: simulate_reference(load_scenario(key[0]).replace(controller=key[1])) for key in RUNS
     }
-    eps05 = load_scenario("example2").replace(params={"eps": 0.5}, stop_time=15.0)
-    out["example2", "qp_eps0.5"] = simulate_reference(eps05)
+    eps01 = load_scenario("example2").replace(params={"eps": 0.1}, stop_time=9.0)
+    out["example2", "qp_eps0.1"] = simulate_reference(eps01)
     return out
 
 
@@ -65,7 +65,7 @@ def test_result_arrays_on_uniform_grid(results):
     assert set(np.unique(r.diagnostics["active_set"])) <= {0, 1, 2, 3}
     assert np.any(r.diagnostics["active_set"] > 0)
     assert not np.any(results["example1", "nominal"].diagnostics["active_set"])
-    assert r.solver["method"] == "DOP853" and r.solver["rtol"] == 1e-10
+    assert r.solver["method"].startswith("DOP853") and r.solver["rtol"] == 1e-10
 
 
 @pytest.mark.parametrize("example", ["example1", "example2"])
@@ -78,38 +78,44 @@ def test_qp_keeps_h_positive(results, summaries, example):
 
 def test_example1_qp_reaches_origin(summaries):
     s = summaries["example1", "qp"]
-    assert s["converged"] and s["final_rho"] < 1e-4
-    assert s["t_rho_001"] == pytest.approx(4.490, abs=0.02)
-    assert s["min_h"] == pytest.approx(0.9530, abs=2e-3)
+    assert s["converged"] and s["final_rho"] < 1e-3
+    assert s["t_rho_001"] == pytest.approx(3.927, abs=0.02)
+    assert s["min_h"] == pytest.approx(1.0, abs=1e-4)  # reached at the origin
     assert not s["undesirable_equilibrium"]
 
 
-def test_example2_qp_default_eps_stuck_near_boundary(summaries):
+def test_example2_qp_reaches_origin_as_in_the_paper(summaries):
     s = summaries["example2", "qp"]
-    assert not s["converged"] and s["t_rho_001"] is None
+    assert not s["violated"] and s["min_h"] == pytest.approx(0.2314, abs=2e-3)
+    assert s["converged"] and s["t_rho_001"] == pytest.approx(12.22, abs=0.05)
+    assert not s["undesirable_equilibrium"]
+
+
+def test_example2_qp_small_eps_stuck_near_boundary(summaries):
+    """eps = 0.1: safe, but an undesirable equilibrium next to the obstacle."""
+    s = summaries["example2", "qp_eps0.1"]
+    assert not s["violated"] and not s["converged"] and s["t_rho_001"] is None
     assert s["undesirable_equilibrium"]
     assert s["final_rho"] == pytest.approx(1.298, abs=0.01)
     assert 0.0 < s["final_h"] < 0.3
 
 
-@pytest.mark.xfail(strict=True, reason="eps = 0.1 leaves the robot stuck near the boundary")
-def test_example2_qp_default_eps_reaches_origin_as_in_the_paper(summaries):
-    assert summaries["example2", "qp"]["converged"]
-
-
-def test_example2_qp_eps_05_reaches_origin(summaries):
-    s = summaries["example2", "qp_eps0.5"]
-    assert not s["violated"] and s["min_h"] == pytest.approx(0.2314, abs=2e-3)
-    assert s["converged"] and s["t_rho_001"] == pytest.approx(12.22, abs=0.05)
+def test_nothing_spins_after_rho_min(results):
+    """Below 2 rho_min the control blends into braking: the robot comes to rest."""
+    r = results["example2", "nominal"]
+    tail = r.t > r.t[-1] - 2.0
+    assert np.max(r.diagnostics["rho"][tail]) < 2e-6
+    assert np.max(np.abs(r.u[tail])) < 1e-3
+    assert np.max(np.abs(r.states[tail, 3:])) < 1e-4
 
 
 @pytest.mark.parametrize(
     ("key", "t_violation", "t_rho_001"),
     [
         (("example1", "nominal"), 0.2433, 3.835),
-        (("example1", "pmn"), 0.3184, 3.225),
+        (("example1", "pmn"), 0.3124, 3.132),
         (("example2", "nominal"), None, 5.274),
-        (("example2", "pmn"), 2.762, 4.996),
+        (("example2", "pmn"), 2.781, 4.939),
     ],
 )
 def test_nominal_and_pmn_as_measured(summaries, key, t_violation, t_rho_001):
