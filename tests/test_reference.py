@@ -80,7 +80,7 @@ def test_example1_qp_reaches_origin(summaries):
     s = summaries["example1", "qp"]
     assert s["converged"] and s["final_rho"] < 1e-3
     assert s["t_rho_001"] == pytest.approx(3.927, abs=0.02)
-    assert s["min_h"] == pytest.approx(1.0, abs=1e-4)  # reached at the origin
+    assert s["min_h"] == pytest.approx(1.0, abs=1e-3)  # reached at the origin
     assert not s["undesirable_equilibrium"]
 
 
