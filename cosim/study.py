@@ -27,6 +27,7 @@ from cosim.results import atomic_writer, write_json  # noqa: E402
 
 DPI = 100
 CONTROLLERS = ("nominal", "pmn", "qp")
+VARIANTS = (*CONTROLLERS, "qp+margin", "qp+predict", "qp+margin+predict")
 
 
 def variant(row: dict[str, Any]) -> str:
@@ -75,21 +76,25 @@ def _grid(rows, scenario, ctl, value):
 
 def _variants(rows, scenario):
     present = {variant(r) for r in rows if r["scenario"] == scenario}
-    base = [c for c in CONTROLLERS if c in present]
-    return base + sorted(present - set(base))
+    known = [c for c in VARIANTS if c in present]
+    return known + sorted(present - set(known))
 
 
 def map_figure(rows, scenario: str, kind: str) -> plt.Figure:
     """Safety (``kind="safety"``) or convergence (``"convergence"``) map of a scenario."""
     ctls = _variants(rows, scenario)
-    fig, axes = plt.subplots(1, len(ctls), figsize=(4.2 * len(ctls), 3.2), squeeze=False)
-    for ax, ctl in zip(axes[0], ctls, strict=True):
+    ncols = min(3, len(ctls))
+    nrows = math.ceil(len(ctls) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.3 * nrows), squeeze=False)
+    for ax in axes.flat[len(ctls) :]:
+        ax.set_visible(False)
+    for ax, ctl in zip(axes.flat, ctls, strict=False):
         if kind == "safety":
             ts, ds, m, sel = _grid(rows, scenario, ctl, lambda r: _num(r["min_h"]))
-            shown = np.sign(m) * np.log10(1 + np.abs(m))
-            im = ax.imshow(shown, cmap="RdYlGn", vmin=-2, vmax=2, origin="lower", aspect="auto")
+            norm = matplotlib.colors.SymLogNorm(linthresh=0.01, linscale=0.5, vmin=-10, vmax=10)
+            im = ax.imshow(m, cmap="RdYlGn", norm=norm, origin="lower", aspect="auto")
             mark = lambda r: "X" if r["violated"] else ""  # noqa: E731
-            label = "sign(min h) log10(1+|min h|)"
+            label = "min h (symlog)"
         else:
             ts, ds, m, sel = _grid(rows, scenario, ctl, lambda r: _num(r["t_rho_001"]))
             im = ax.imshow(m, cmap="viridis_r", origin="lower", aspect="auto")
@@ -114,21 +119,31 @@ def map_figure(rows, scenario: str, kind: str) -> plt.Figure:
 
 
 def min_h_figure(rows, scenario: str, reference_min_h: dict[str, float] | None = None):
-    """min h (fine grid) versus Ts, one curve per controller variant and delay."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.0))
-    for ctl in _variants(rows, scenario):
+    """min h (fine grid) versus Ts: one panel per controller variant, a curve per delay,
+    the continuous-time value dotted."""
+    ctls = _variants(rows, scenario)
+    ncols = min(3, len(ctls))
+    nrows = math.ceil(len(ctls) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 3.2 * nrows), squeeze=False,
+                             sharex=True, sharey=True)  # fmt: skip
+    for ax in axes.flat[len(ctls) :]:
+        ax.set_visible(False)
+    base = {"qp+margin": "qp", "qp+predict": "qp", "qp+margin+predict": "qp"}
+    for ax, ctl in zip(axes.flat, ctls, strict=False):
         ts, ds, m, _ = _grid(rows, scenario, ctl, lambda r: _num(r["min_h"]))
         for i, d in enumerate(ds):
-            ax.plot(np.array(ts) * 1e3, m[i], marker="o", ms=3, label=f"{ctl}, d = {d}")
-        if reference_min_h and ctl in reference_min_h:
-            ax.axhline(reference_min_h[ctl], ls=":", lw=1, color="gray")
-    ax.axhline(0.0, color="red", lw=1)
-    ax.set_xscale("log")
-    ax.set_yscale("symlog", linthresh=0.1)
-    ax.set_xlabel("Ts (ms)")
-    ax.set_ylabel("min h over the run (fine plant grid)")
-    ax.set_title(f"{scenario}: min h vs sample period (dotted: continuous time)")
-    ax.legend(fontsize=7, ncol=2)
+            ax.plot(np.array(ts) * 1e3, m[i], marker="o", ms=3, label=f"d = {d}")
+        ref = (reference_min_h or {}).get(base.get(ctl, ctl))
+        if ref is not None:
+            ax.axhline(ref, ls=":", lw=1.2, color="gray", label="continuous")
+        ax.axhline(0.0, color="red", lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_title(ctl)
+        ax.set_xlabel("Ts (ms)")
+        ax.set_ylabel("min h (fine grid)")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{scenario}: min h versus the sample period")
     fig.tight_layout()
     return fig
 
