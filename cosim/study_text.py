@@ -148,6 +148,10 @@ def _reference_table(rows) -> str:
     return "\n".join(lines)
 
 
+def _total_run_time(rows) -> float:
+    return float(sum(_num(r.get("wall_time_s")) for r in rows if r.get("wall_time_s")))
+
+
 def render(rows, figures: dict[str, str], info: dict) -> str:
     n = info.get("runs", len(rows))
     wall = info.get("wall_time_s", math.nan)
@@ -173,9 +177,9 @@ def render(rows, figures: dict[str, str], info: dict) -> str:
         "**min h is the minimum between samples too**; `violated` means h ≤ 0 somewhere on "
         "that grid. `parks` means ρ < 10⁻³ at the stop time; `stuck` is an undesirable "
         "equilibrium (at rest, |v|, |ω| < 0.05, with ρ ≥ 0.05).",
-        f"- {n} runs in {wall:.0f} s on this 2-core machine "
-        f"({n / wall if wall else math.nan:.1f} runs/s; {info.get('computed', n)} computed, "
-        "the rest from the cache).",
+        f"- {n} runs; this invocation computed {info.get('computed', n)} of them in "
+        f"{wall:.0f} s of wall time on this 2-core machine (the rest came from the cache); "
+        f"the runs' own wall times add up to {_total_run_time(rows):.0f} s.",
         "",
         "## Findings",
         "",

@@ -39,7 +39,7 @@ from cosim.results import write_json
 from cosim.scenarios import Scenario, load_scenario
 
 #: Bump when the metrics of a run change meaning (invalidates cached runs).
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 #: Largest plant communication step (s), and the fewest plant steps per sample.
 MAX_PLANT_STEP = 1e-3
 MIN_PLANT_STEPS = 4
@@ -177,10 +177,12 @@ def run_one(config: RunConfig, fmus: dict[str, str] | None = None) -> dict[str, 
     if config.continuous:
         from cosim.reference import simulate_reference
 
-        summary = simulate_reference(sc).summary()
+        ref = simulate_reference(sc)
+        summary = ref.summary()
         row.update({k: summary[k] for k in SUMMARY_KEYS})
         row.update(min_h_samples=summary["min_h"], plant_step=None, stop_time=sc.stop_time,
-                   steps=summary["nfev"], complete=True, error=None)  # fmt: skip
+                   steps=summary["nfev"], wall_time_s=ref.solver["wall_time"], complete=True,
+                   error=None)  # fmt: skip
         return row
     fmus = fmus or {}
     run = run_scenario(sc, controller_fmu=fmus.get("controller"), plant_fmu=fmus.get("plant"))
