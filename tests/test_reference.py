@@ -1,22 +1,25 @@
 """The continuous-time reference and the paper's claims (Section IV) as measured.
 
-Measured at rtol = atol = 1e-10, eps = 0.5 (docs/examples.md has the full tables):
+Measured with the reference's default (DOP853, rtol = atol = 1e-10, Radau below
+rho = 1e-4), eps = 0.5, over the scenario stop times (6 s, 16 s); docs/examples.md has
+the full tables. t_rho_0001: first rho < 1e-3 (the `converged` threshold).
 
-========  =======  ============================  =========  =========  =========
-example   ctrl     safety                        min_h      converged  t_rho_001
-========  =======  ============================  =========  =========  =========
-1         nominal  violated, first at t=0.2433   -2.071     yes        3.835
-1         PMN      violated, first at t=0.3124   -33.70     yes        3.132
-1         QP       safe                          1.000      yes        3.927
-2         nominal  safe                          0.1376     yes        5.274
-2         PMN      violated, first at t=2.781    -0.4151    yes        4.939
-2         QP       safe                          0.2314     yes        12.22
-2         QP e.1   safe (eps = 0.1)              0.2406     no: stuck at rho = 1.30
-========  =======  ============================  =========  =========  =========
+========  =======  ============================  =======  =========  =========  ==========
+example   ctrl     safety                        min_h    converged  t_rho_001  t_rho_0001
+========  =======  ============================  =======  =========  =========  ==========
+1         nominal  violated, first at t=0.2433   -2.071   yes        3.835      4.986
+1         PMN      violated, first at t=0.3124   -33.70   yes        3.132      4.170
+1         QP       safe                          1.000    yes        3.927      5.040
+2         nominal  safe                          0.1376   yes        5.274      6.425
+2         PMN      violated, first at t=2.781    -0.4151  yes        4.939      5.979
+2         QP       safe                          0.2314   yes        12.22      13.28
+========  =======  ============================  =======  =========  =========  ==========
 
-The paper's claim that the QP controller parks the robot in Example 2 holds for the
-default eps = 0.5; with eps = 0.1 the robot ends at an undesirable equilibrium near the
-boundary (docs/theory.md, section 3.3).
+The paper's claims for the QP controller hold with the default eps = 0.5: h > 0 in both
+examples and the robot parks. eps is not in the paper; below about 0.45 the QP robot in
+Example 2 creeps along the boundary (h ~ 1/sqrt(2 t)) for longer than the 16 s stop time
+before it parks: eps = 0.1 parks only at t = 222 s (expected behaviour, pinned below).
+Below rho = 2 rho_min the control blends into braking and the robot comes to rest.
 """
 
 from __future__ import annotations
@@ -32,24 +35,39 @@ from cosim.metrics import SUMMARY_KEYS, first_crossing
 from cosim.plots import FIGURES, Trace, save_figures
 from cosim.reference import SimulationError, simulate_reference, tolerance_check
 from cosim.scenarios import load_scenario
+from fmu_controller.qp import ACTIVE_BOTH, ACTIVE_CBF
 
 RUNS = [(ex, c) for ex in ("example1", "example2") for c in ("nominal", "pmn", "qp")]
+# The eps study's integrator (benchmarks/examples_study.py): Radau throughout, since the
+# QP creeps along the boundary for minutes at small eps, where DOP853 is slow.
+EPS_INTEGRATOR = {"method": "Radau", "rtol": 1e-9, "atol": 1e-9}
+
+
+def _rho_below(result, level):
+    return first_crossing(result.t, result.diagnostics["rho"], level)
 
 
 @pytest.fixture(scope="module")
 def results():
-    """Reference runs of both examples with all three controllers, plus QP eps = 0.1."""
-    out = {
+    """Reference runs of both examples with all three controllers (scenario stop times)."""
+    return {
         key: simulate_reference(load_scenario(key[0]).replace(controller=key[1])) for key in RUNS
     }
-    eps01 = load_scenario("example2").replace(params={"eps": 0.1}, stop_time=9.0)
-    out["example2", "qp_eps0.1"] = simulate_reference(eps01)
-    return out
 
 
 @pytest.fixture(scope="module")
 def summaries(results):
     return {key: r.summary() for key, r in results.items()}
+
+
+@pytest.fixture(scope="module")
+def eps01():
+    """Example 2, QP, eps = 0.1: over the scenario's 16 s and over 300 s."""
+    scenario = load_scenario("example2").replace(params={"eps": 0.1})
+    return {
+        "stop": simulate_reference(scenario, **EPS_INTEGRATOR),
+        "long": simulate_reference(scenario, stop_time=300.0, dt_out=0.01, **EPS_INTEGRATOR),
+    }
 
 
 def test_result_arrays_on_uniform_grid(results):
@@ -76,37 +94,114 @@ def test_qp_keeps_h_positive(results, summaries, example):
     assert s["min_h"] > 0.2
 
 
-def test_example1_qp_reaches_origin(summaries):
+def test_example1_qp_reaches_origin(results, summaries):
     s = summaries["example1", "qp"]
     assert s["converged"] and s["final_rho"] < 1e-3
     assert s["t_rho_001"] == pytest.approx(3.927, abs=0.02)
+    assert _rho_below(results["example1", "qp"], 1e-3) == pytest.approx(5.040, abs=0.03)
     assert s["min_h"] == pytest.approx(1.0, abs=1e-3)  # reached at the origin
     assert not s["undesirable_equilibrium"]
 
 
-def test_example2_qp_reaches_origin_as_in_the_paper(summaries):
+def test_example2_qp_reaches_origin_as_in_the_paper(results, summaries):
     s = summaries["example2", "qp"]
     assert not s["violated"] and s["min_h"] == pytest.approx(0.2314, abs=2e-3)
     assert s["converged"] and s["t_rho_001"] == pytest.approx(12.22, abs=0.05)
+    assert _rho_below(results["example2", "qp"], 1e-3) == pytest.approx(13.28, abs=0.05)
     assert not s["undesirable_equilibrium"]
 
 
-def test_example2_qp_small_eps_stuck_near_boundary(summaries):
-    """eps = 0.1: safe, but an undesirable equilibrium next to the obstacle."""
-    s = summaries["example2", "qp_eps0.1"]
+@pytest.mark.parametrize("key", RUNS)
+def test_stop_times_leave_a_margin_after_convergence(results, key):
+    """Every run reaches rho < 1e-3 at least 1 s before the scenario's stop time.
+
+    (Example 2's QP sampled at Ts = 1 ms needs 15.0 s; the 16 s stop time covers that.)
+    """
+    r = results[key]
+    assert _rho_below(r, 1e-3) < r.scenario.stop_time - 0.9
+    assert r.diagnostics["rho"][-1] < 2e-4
+
+
+def test_example2_qp_small_eps_creeps_past_the_stop_time(eps01):
+    """eps = 0.1: safe, but over the 16 s the robot is stuck next to the obstacle."""
+    s = eps01["stop"].summary()
     assert not s["violated"] and not s["converged"] and s["t_rho_001"] is None
     assert s["undesirable_equilibrium"]
-    assert s["final_rho"] == pytest.approx(1.298, abs=0.01)
+    assert s["final_rho"] == pytest.approx(1.266, abs=0.01)
     assert 0.0 < s["final_h"] < 0.3
 
 
-def test_nothing_spins_after_rho_min(results):
+def test_example2_qp_small_eps_parks_only_after_minutes(eps01):
+    """Not an equilibrium: a creep along the boundary with the CBF constraint binding.
+
+    B' = 1/B makes B^2 grow by 2 per second, so h ~ 1/sqrt(2 t); the robot slides round
+    the nose of the parabola and parks at t ~ 222 s (eps 0.2: 60 s, 0.3: 28 s).
+    """
+    r = eps01["long"]
+    s = r.summary()
+    assert not s["violated"] and s["converged"] and not s["undesirable_equilibrium"]
+    assert s["t_rho_001"] == pytest.approx(222.4, abs=3.0)
+    for t in (50.0, 100.0, 200.0):
+        h = r.h[round(t / 0.01)]
+        assert h * np.sqrt(2.0 * t) == pytest.approx(1.0, abs=0.05)
+
+
+def test_example2_qp_cbf_caps_the_speed_far_from_the_obstacle(results):
+    """With H = I, B = 1/h + v^2 + omega^2 and B' <= 1/B: the CBF binds while h ~ 180."""
+    r, nominal = results["example2", "qp"], results["example2", "nominal"]
+    active = r.diagnostics["active_set"]
+    i1 = int(np.flatnonzero((active == ACTIVE_CBF) | (active == ACTIVE_BOTH))[0])
+    t1, B = r.t[i1], r.diagnostics["B"]
+    assert t1 == pytest.approx(0.094, abs=0.005) and r.h[i1] > 150.0
+    later = r.t >= t1
+    cap = (B[i1] ** 2 + 2.0 * (r.t[later] - t1)) ** 0.25
+    speed = np.hypot(r.states[:, 3], r.states[:, 4])
+    assert np.all(speed[later] <= cap * (1.0 + 1e-6))
+    after = r.t >= 0.5
+    assert speed[after].max() < 2.0 < 5.0 < np.hypot(*nominal.states[after, 3:].T).max()
+
+
+def test_example1_qp_control_changes_fast():
+    """Around t = 0.167 s u1 changes at ~1.8e4 m/s^3 for ~3 ms: relevant for sampling."""
+    r = simulate_reference(load_scenario("example1"), stop_time=0.3, dt_out=1e-5)
+    rate = np.abs(np.gradient(r.u[:, 0], r.t))
+    assert rate.max() == pytest.approx(1.79e4, rel=0.05)
+    assert r.t[np.argmax(rate)] == pytest.approx(0.1674, abs=2e-3)
+
+
+@pytest.fixture(scope="module")
+def long_runs():
+    """Example 1 past rho < rho_min: nominal over 20 s, QP over 12 s."""
+    ex1 = load_scenario("example1")
+    return {
+        c: simulate_reference(ex1.replace(controller=c), stop_time=stop)
+        for c, stop in (("nominal", 20.0), ("qp", 12.0))
+    }
+
+
+@pytest.mark.parametrize(("controller", "max_u2"), [("nominal", 1e-5), ("qp", 0.2)])
+def test_nothing_spins_after_rho_min(results, long_runs, controller, max_u2):
     """Below 2 rho_min the control blends into braking: the robot comes to rest."""
+    r = long_runs[controller]
+    rho = r.diagnostics["rho"]
+    band = r.t >= _rho_below(r, 2e-6)
+    assert r.t[band][0] < 8.5 and rho[band].max() <= 2e-6 and rho[-1] > 5e-7
+    assert np.max(np.abs(r.u[band, 0])) < 2e-5 and np.max(np.abs(r.u[band, 1])) < max_u2
+    assert np.max(np.abs(r.states[band, 3:])) < 1e-4
+    assert np.max(np.abs(r.states[-1, 3:])) < 1e-10  # at rest
+    # no spurious large inputs near the origin: the maxima are those of the short run
+    assert np.abs(r.u).max(axis=0) == pytest.approx(
+        np.abs(results["example1", controller].u).max(axis=0), rel=1e-9
+    )
+
+
+def test_nothing_spins_in_example2(results):
     r = results["example2", "nominal"]
     tail = r.t > r.t[-1] - 2.0
     assert np.max(r.diagnostics["rho"][tail]) < 2e-6
     assert np.max(np.abs(r.u[tail])) < 1e-3
     assert np.max(np.abs(r.states[tail, 3:])) < 1e-4
+    assert np.abs(r.u[:, 1]).max() == pytest.approx(112.7, abs=0.1)  # 502 with spinning
 
 
 @pytest.mark.parametrize(
@@ -144,6 +239,14 @@ def test_tighter_tolerance_changes_little():
     assert check["max_pos_diff"] < 1e-7
     assert max(check["max_diff"].values()) < 1e-5
     assert check["t_rho_001_diff"] < 1e-7
+
+
+def test_eps_integrator_agrees_with_the_default(results):
+    """The eps study's Radau at 1e-9 against the default, Example 1 QP over 6 s."""
+    ref = results["example1", "qp"]
+    r = simulate_reference(ref.scenario, **EPS_INTEGRATOR)
+    assert np.max(np.hypot(*(r.states[:, :2] - ref.states[:, :2]).T)) < 1e-7
+    assert r.summary()["t_rho_001"] == pytest.approx(ref.summary()["t_rho_001"], abs=1e-7)
 
 
 def test_controller_failure_is_a_clear_error(monkeypatch):
