@@ -210,21 +210,10 @@ def damper_spec() -> ModelSpec:
             ),
             Variable("v", causality="input", variability="continuous", start=0.0),
             Variable("omega", causality="input", variability="continuous", start=0.0),
-            Variable(
-                "u1",
-                causality="output",
-                variability="discrete",
-                initial="calculated",
-                dependencies=("v", "omega"),
-                initial_dependencies=("k", "v", "omega"),
-            ),
-            Variable(
-                "u2",
-                causality="output",
-                variability="discrete",
-                initial="calculated",
-                dependencies=("v", "omega"),
-                initial_dependencies=("k", "v", "omega"),
+            *(
+                Variable(name, causality="output", variability="discrete", initial="calculated",
+                         dependencies=("v", "omega"), initial_dependencies=("k", "v", "omega"))
+                for name in ("u1", "u2")
             ),
             Variable(
                 "samples",
