@@ -99,3 +99,18 @@ def test_robust_variant_keeps_h_positive_where_plain_qp_fails(fmus, scenario, Ts
                                predict_delay=predict))  # fmt: skip
     assert plain["violated"] and plain["min_h"] < 0
     assert not robust["violated"] and robust["min_h"] > 0 and robust["complete"]
+
+
+def test_bad_robust_options_refused():
+    from cosim.scenarios import load_scenario
+    from fmu_controller.component import SampledController
+
+    with pytest.raises(ValueError, match="margin_mode must be 0 .* or 1"):
+        SampledController(margin_mode=2)
+    with pytest.raises(ValueError, match="margin_hold must be finite and >= 0"):
+        Controller(EXAMPLE1, "qp", margin_hold=-1.0)
+    sc = load_scenario("example1")
+    with pytest.raises(ValueError, match="margin_mode must be 0"):
+        sc.replace(margin_mode=3)
+    with pytest.raises(ValueError, match="predict_delay must be true or false"):
+        sc.replace(predict_delay=1)
