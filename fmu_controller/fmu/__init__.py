@@ -25,6 +25,7 @@ from fmu_controller.params import (
     EPS_DESCRIPTION,
     EXAMPLE1,
     MAX_DELAY_SAMPLES,
+    MAX_OBSTACLES,
     N_OBSTACLES_BOUNDS,
     PREDICT_DELAY_DESCRIPTION,
     RANGES,
@@ -86,6 +87,14 @@ _OUTPUTS = {
         "(then every CBF row was relaxed by cbf_slack)",
     ),
     "cbf_slack": ("Real", None, "slack sigma >= 0 of the relaxed CBF rows at the last sample"),
+    "detour": (
+        "Boolean",
+        None,
+        "true if the deadlock remedy (deadlock_mode = 1) aimed the CLF at a detour waypoint "
+        "at the last sample, false if at the goal",
+    ),
+    "target_x": ("Real", "m", "x of the CLF's target at the last sample (0: the goal)"),
+    "target_y": ("Real", "m", "y of the CLF's target at the last sample (0: the goal)"),
     "margin_ok": (
         "Boolean",
         None,
@@ -193,6 +202,15 @@ def _controller_parameter(name: str, start: float | int) -> Variable:
 USER_DATA = f"""
 #define HAS_MODEL_USER_DATA 1
 #define MAX_DELAY_SAMPLES {MAX_DELAY_SAMPLES}
+/* The discrete state of the deadlock remedy (fmu_controller.detour.Target). */
+typedef struct {{
+    int detour;               /* 1: a waypoint, 0: the goal (the origin, theta = 0) */
+    int forward;              /* the waypoint is approached driving forwards (mirrored) */
+    int obstacle;             /* index of the keep-out ellipse gone around, -1 none */
+    double x, y, theta;       /* the target pose */
+    double since;             /* time of the last switch (-inf: none yet) */
+    int sides[{MAX_OBSTACLES}];          /* side each obstacle is passed on: +1, -1, 0 not chosen */
+}} DetourTarget;
 typedef struct {{
     double P[3];              /* Lyapunov matrix (p11, p12, p22) */
     int nextSample;           /* index k of the next sample instant */
@@ -202,6 +220,8 @@ typedef struct {{
     int pendingValid;
     double last[7];           /* h, B, V, delta1, delta2, margin_nu, cbf_slack of the last sample */
     int lastActiveSet, lastSafe, wasUnsafe, lastMarginOk, marginFailed, lastFeasible, wasRelaxed;
+    DetourTarget target;      /* the remedy's target after the last sample (committed) */
+    DetourTarget pendingTarget; /* its value at a due communication point */
 }} ModelUserData;
 """
 

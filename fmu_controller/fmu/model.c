@@ -8,6 +8,9 @@
  *   point t >= t_k - SAMPLE_TOL Ts; at a due point the inputs give u_k (computed in
  *   calculateValues, i.e. direct feedthrough), the outputs show u_{k-d} (0 while k < d);
  *   doStep commits the sample and advances k.
+ * With deadlock_mode = 1 the CLF is taken about a target pose, the goal or a detour
+ * waypoint (the C twin of fmu_controller/detour.py, below): its discrete state is
+ * advanced at each due sample (pendingTarget) and committed in doStep (target).
  */
 #include <math.h>
 #include <string.h>
@@ -17,7 +20,12 @@
 #include "qp_solver.h"
 
 /* Every constant shared with Python (MODE_*, SAMPLE_TOL, PREDICT_SUBSTEPS, MARGIN_*,
- * FEAS_TOL) comes from the generated params.h. */
+ * FEAS_TOL, the R_*, TURN_MIN, TURN_MAX, MAX_NEST, DWELL and GUARD_* of the deadlock
+ * remedy) comes from the generated params.h. */
+
+_Static_assert(sizeof(((DetourTarget *)0)->sides) == MAX_OBSTACLES * sizeof(int),
+               "DetourTarget.sides (fmu/__init__.py USER_DATA) must hold MAX_OBSTACLES sides");
+_Static_assert(CTL_N_FRAME_INPUTS == 6, "ctl_frame takes the six coefficients c0 .. cyy");
 
 static double wrapAngle(double a)
 {
@@ -25,6 +33,24 @@ static double wrapAngle(double a)
     double r = fmod(M_PI - a, 2.0 * M_PI);
     if (r < 0.0) r += 2.0 * M_PI;
     return M_PI - r;
+}
+
+/* detour.GOAL (the origin, theta = 0, no switch yet), with the sides of ``sides`` (NULL:
+ * none chosen). */
+static DetourTarget goalTarget(const int *sides)
+{
+    DetourTarget t;
+    memset(&t, 0, sizeof(t));
+    t.obstacle = -1;
+    t.since = -INFINITY;
+    if (sides) memcpy(t.sides, sides, sizeof(t.sides));
+    return t;
+}
+
+static void resetTargets(ModelInstance *comp)
+{
+    comp->d.user.target = goalTarget(NULL);
+    comp->d.user.pendingTarget = goalTarget(NULL);
 }
 
 void setStartValues(ModelInstance *comp)
@@ -38,7 +64,10 @@ void setStartValues(ModelInstance *comp)
     B(VR_safe) = fmi2True;
     B(VR_margin_ok) = fmi2True;
     B(VR_feasible) = fmi2True;
+    B(VR_detour) = fmi2False;
+    R(VR_target_x) = 0.0; R(VR_target_y) = 0.0;
     memset(&comp->d.user, 0, sizeof(comp->d.user));
+    resetTargets(comp);
 }
 
 fmi2Status validateParameters(ModelInstance *comp)
@@ -51,6 +80,7 @@ fmi2Status validateParameters(ModelInstance *comp)
     comp->d.user.marginFailed = 0;
     comp->d.user.wasRelaxed = 0;
     comp->d.user.lastFeasible = 1;
+    resetTargets(comp);
     return fmi2OK;
 }
 
@@ -106,13 +136,22 @@ static int solveQP(const double L1[2], double b1, const double L2[2], double b2,
 
 static double gammaF(double s, double gamma) { return s >= 0.0 ? gamma * s : s; }
 
+/* n_obstacles is range-checked at the exit of Initialization Mode; before that (a get in
+ * Initialization Mode) clamp it so that no table is read out of bounds. */
+static int nObstacles(ModelInstance *comp)
+{
+    return I(VR_n_obstacles) < 1 ? 1
+         : I(VR_n_obstacles) > MAX_OBSTACLES ? MAX_OBSTACLES : I(VR_n_obstacles);
+}
+
 /* controllers.py: parking_weight */
 static double parkingWeight(double rho, double rho_min)
 {
     return fmin(1.0, fmax(0.0, rho / rho_min - 1.0));
 }
 
-static int evaluateLaw(ModelInstance *comp, const double s[5], Evaluation *e, double *rho_out);
+static int evaluateLaw(ModelInstance *comp, const double s[5], const DetourTarget *target,
+                       Evaluation *e, double *rho_out);
 static void saturate(ModelInstance *comp, double *u1, double *u2);
 static void heldBack(ModelInstance *comp, int back, double u[2]);
 
@@ -148,17 +187,290 @@ static void predictState(ModelInstance *comp, double s[5])
     }
 }
 
-/* controllers.py: Controller.__call__ at the measured (or predicted) state. */
+
+/* ---- the deadlock remedy (detour.py: Supervisor) ----
+ * Python's min(a, b) is b if b < a else a, max(a, b) is b if b > a else a (a NaN b gives
+ * a): pyMin/pyMax keep that, also where fmin/fmax would differ. */
+
+static double pyMin(double a, double b) { return b < a ? b : a; }
+static double pyMax(double a, double b) { return b > a ? b : a; }
+
+/* detour.Frame: a keep-out ellipse in its normalized coordinates q = M (p - c). */
+typedef struct {
+    int index;       /* obstacle index 0 .. n_obstacles - 1 */
+    double c[6];     /* coefficients c0 .. cyy */
+    double xc, yc, hMin;
+    double m[3], mi[3]; /* M = [[m11, m12], [m12, m22]] and M^-1 */
+} Frame;
+
+typedef struct {
+    const double *par; /* the kernel parameter vector */
+    Frame frames[MAX_OBSTACLES];
+    int n;
+} Supervisor;
+
+static void toNormalized(const Frame *f, double x, double y, double q[2])
+{
+    const double dx = x - f->xc, dy = y - f->yc;
+    q[0] = f->m[0] * dx + f->m[1] * dy;
+    q[1] = f->m[1] * dx + f->m[2] * dy;
+}
+
+static void fromNormalized(const Frame *f, double qx, double qy, double p[2])
+{
+    p[0] = f->xc + f->mi[0] * qx + f->mi[1] * qy;
+    p[1] = f->yc + f->mi[1] * qx + f->mi[2] * qy;
+}
+
+/* detour.keep_out_frames: the obstacles with c_xx > 0, det Q > 0 and h_min < 0. */
+static void initSupervisor(ModelInstance *comp, const double *par, Supervisor *sv)
+{
+    const int n = nObstacles(comp);
+    sv->par = par;
+    sv->n = 0;
+    for (int i = 0; i < n; i++) {
+        double out[CTL_N_FRAME_OUTPUTS];
+        Frame *f = &sv->frames[sv->n];
+        obstacleCoefficients(comp, i, f->c);
+        ctl_frame(f->c, par, out);
+        if (!(f->c[3] > 0.0 && out[CTL_FOUT_det_Q] > 0.0 && out[CTL_FOUT_h_min] < 0.0)) continue;
+        f->index = i;
+        f->xc = out[CTL_FOUT_xc];
+        f->yc = out[CTL_FOUT_yc];
+        f->hMin = out[CTL_FOUT_h_min];
+        f->m[0] = out[CTL_FOUT_m11]; f->m[1] = out[CTL_FOUT_m12]; f->m[2] = out[CTL_FOUT_m22];
+        f->mi[0] = out[CTL_FOUT_i11]; f->mi[1] = out[CTL_FOUT_i12]; f->mi[2] = out[CTL_FOUT_i22];
+        sv->n++;
+    }
+}
+
+/* The keep-out frame of obstacle ``index``, or NULL. */
+static const Frame *frameOf(const Supervisor *sv, int index)
+{
+    for (int k = 0; k < sv->n; k++)
+        if (sv->frames[k].index == index) return &sv->frames[k];
+    return NULL;
+}
+
+/* detour.segment_clearance: the least normalized radius r of the ellipse along the
+ * segment a -> b (returned) and the segment parameter s where it is attained. */
+static double segmentClearance(const Supervisor *sv, const Frame *f, const double a[2],
+                               const double b[2], double *sOut)
+{
+    double in[CTL_N_SEGMENT_INPUTS], o[CTL_N_SEGMENT_OUTPUTS];
+    in[CTL_SIN_ax] = a[0]; in[CTL_SIN_ay] = a[1]; in[CTL_SIN_bx] = b[0]; in[CTL_SIN_by] = b[1];
+    for (int j = 0; j < 6; j++) in[CTL_SIN_c0 + j] = f->c[j];
+    ctl_segment(in, sv->par, o);
+    const double h0 = o[CTL_SOUT_h0], h1 = o[CTL_SOUT_h1], h2 = o[CTL_SOUT_h2];
+    const double s = h2 > 0.0 ? pyMin(1.0, pyMax(0.0, -h1 / (2.0 * h2)))
+                              : (h0 <= h0 + h1 + h2 ? 0.0 : 1.0);
+    const double h = h0 + h1 * s + h2 * s * s;
+    *sOut = s;
+    return sqrt(pyMax(0.0, 1.0 - h / f->hMin));
+}
+
+/* Supervisor.clearance: the least clearance of a -> b over the frames but ``skip``
+ * (returned) and the first frame along it closer than R_ENTER (*first, or NULL). */
+static double clearance(const Supervisor *sv, const double a[2], const double b[2], int skip,
+                        const Frame **first)
+{
+    double least = INFINITY, firstS = INFINITY;
+    *first = NULL;
+    for (int k = 0; k < sv->n; k++) {
+        const Frame *f = &sv->frames[k];
+        double s, r;
+        if (f->index == skip) continue;
+        r = segmentClearance(sv, f, a, b, &s);
+        least = pyMin(least, r);
+        if (r < R_ENTER && s < firstS) {
+            *first = f;
+            firstS = s;
+        }
+    }
+    return least;
+}
+
+/* Supervisor.near_and_blocking: <= 0 where p is near an ellipse (but ``skip``) that
+ * blocks the segment p -> aim. */
+static double nearAndBlocking(const Supervisor *sv, const double p[2], const double aim[2],
+                              int skip)
+{
+    double out = GUARD_OFF;
+    for (int k = 0; k < sv->n; k++) {
+        const Frame *f = &sv->frames[k];
+        if (f->index != skip) {
+            double q[2], s;
+            toNormalized(f, p[0], p[1], q);
+            const double r = hypot(q[0], q[1]);
+            const double c = segmentClearance(sv, f, p, aim, &s);
+            out = pyMin(out, pyMax(r - R_NEAR, c - R_ENTER));
+        }
+    }
+    return out;
+}
+
+/* Supervisor.guards: the N_GUARDS guard values at position p (fire where <= 0). */
+static void guards(const Supervisor *sv, const DetourTarget *t, const double p[2],
+                   double g[N_GUARDS])
+{
+    static const double origin[2] = {0.0, 0.0};
+    const Frame *first, *f;
+    for (int k = 0; k < N_GUARDS; k++) g[k] = GUARD_OFF;
+    if (sv->n == 0) return;
+    if (!t->detour) {
+        g[GUARD_BLOCKED] = nearAndBlocking(sv, p, origin, -1);
+        return;
+    }
+    g[GUARD_VISIBLE] = R_LEAVE - clearance(sv, p, origin, -1, &first);
+    f = frameOf(sv, t->obstacle);
+    if (f) {
+        double q[2], w[2];
+        toNormalized(f, p[0], p[1], q);
+        toNormalized(f, t->x, t->y, w);
+        g[GUARD_ARRIVED] = hypot(q[0] - w[0], q[1] - w[1]) - R_ARRIVE;
+    } else { /* no such keep-out ellipse (not a state of this FMU): plan again */
+        g[GUARD_ARRIVED] = -GUARD_OFF;
+    }
+    {
+        const double aim[2] = {t->x, t->y};
+        g[GUARD_WAY_BLOCKED] = nearAndBlocking(sv, p, aim, t->obstacle);
+    }
+}
+
+/* Supervisor.side: +1 (counterclockwise) or -1. */
+static int side(const Frame *f, const double p[2], const double aim[2])
+{
+    double a[2], b[2];
+    toNormalized(f, p[0], p[1], a);
+    toNormalized(f, aim[0], aim[1], b);
+    const double cross = (b[0] - a[0]) * -a[1] - (b[1] - a[1]) * -a[0]; /* d x (center - a) */
+    return cross >= 0.0 ? 1 : -1;
+}
+
+/* Supervisor.waypoint: the waypoint (real coordinates) on the way from p around f
+ * towards aim. A radius 0 (p or aim at the center) gives R_WAYPOINT / 0 = inf, hence
+ * acos(1) = 0, as Python's max(radius, 1e-300) for aim. */
+static void waypoint(const Frame *f, const double p[2], const double aim[2], int sd,
+                     double w[2])
+{
+    double a[2], b[2];
+    toNormalized(f, p[0], p[1], a);
+    toNormalized(f, aim[0], aim[1], b);
+    const double psiA = atan2(a[1], a[0]) + sd * acos(pyMin(1.0, R_WAYPOINT / hypot(a[0], a[1])));
+    const double psiB = atan2(b[1], b[0]) - sd * acos(pyMin(1.0, R_WAYPOINT / hypot(b[0], b[1])));
+    double arc = fmod(sd * (psiB - psiA), 2.0 * M_PI);
+    arc = arc < 0.0 ? arc + 2.0 * M_PI : arc;
+    const double half = pyMin(pyMax(arc / 2.0, TURN_MIN), TURN_MAX);
+    const double psi = psiA + sd * half, r = R_WAYPOINT / cos(half);
+    fromNormalized(f, r * cos(psi), r * sin(psi), w);
+}
+
+/* Supervisor.plan: the target from ``state`` (x, y, theta) with the sides ``sides``. */
+static DetourTarget plan(const Supervisor *sv, const int *sides, const double state[3])
+{
+    DetourTarget t = goalTarget(sides);
+    const double p[2] = {state[0], state[1]};
+    double aim[2] = {0.0, 0.0};
+    const Frame *frame = NULL;
+    for (int n = 0; n < MAX_NEST; n++) {
+        const Frame *blocker;
+        double w[2];
+        clearance(sv, p, aim, frame == NULL ? -1 : frame->index, &blocker);
+        if (blocker == NULL) break;
+        frame = blocker;
+        if (t.sides[frame->index] == 0) t.sides[frame->index] = side(frame, p, aim);
+        waypoint(frame, p, aim, t.sides[frame->index], w);
+        aim[0] = w[0];
+        aim[1] = w[1];
+    }
+    if (frame == NULL) return t; /* the goal */
+    t.detour = 1;
+    t.x = aim[0];
+    t.y = aim[1];
+    t.theta = atan2(p[1] - aim[1], p[0] - aim[0]); /* the target frame faces the robot */
+    t.forward = cos(state[2] - (t.theta + M_PI)) > 0.0; /* heading to the aim */
+    t.obstacle = frame->index;
+    return t;
+}
+
+/* Supervisor.transition */
+static DetourTarget transition(const Supervisor *sv, const DetourTarget *t, const double state[3],
+                               int guard)
+{
+    if (guard == GUARD_VISIBLE) return goalTarget(t->sides);
+    return plan(sv, t->sides, state);
+}
+
+/* Supervisor.advance: the target at time t and ``state``: the transition of the first
+ * guard that holds, once DWELL has passed since the last switch, else ``target``. */
+static DetourTarget advance(const Supervisor *sv, const DetourTarget *target,
+                            const double state[3], double t)
+{
+    double g[N_GUARDS];
+    DetourTarget next;
+    int fired = -1;
+    if (t < target->since + DWELL) return *target;
+    guards(sv, target, state, g);
+    for (int k = 0; k < N_GUARDS && fired < 0; k++)
+        if (g[k] <= 0.0) fired = k;
+    if (fired < 0) return *target;
+    next = transition(sv, target, state, fired);
+    next.since = t;
+    return next;
+}
+
+/* detour.target_frame_state: the pose of s relative to the target pose. */
+static void targetFrameState(const double s[5], const DetourTarget *t, double out[3])
+{
+    const double c = cos(t->theta), sn = sin(t->theta);
+    const double dx = s[0] - t->x, dy = s[1] - t->y;
+    out[0] = c * dx + sn * dy;
+    out[1] = -sn * dx + c * dy;
+    out[2] = s[2] - t->theta;
+}
+
+/* The kernel parameter vector (with P). */
+static void kernelParameters(ModelInstance *comp, double par[CTL_N_PARAMETERS])
+{
+    fillKernelParameters(comp, par);
+    par[CTL_PAR_p11] = comp->d.user.P[0];
+    par[CTL_PAR_p12] = comp->d.user.P[1];
+    par[CTL_PAR_p22] = comp->d.user.P[2];
+}
+
+/* controllers.py: Controller.__call__ at the measured (or predicted) state, with the
+ * deadlock remedy's target advanced there first (component.py: SampledController._evaluate):
+ * pendingTarget, committed by doStep. */
 static int evaluate(ModelInstance *comp, Evaluation *e)
 {
+    ModelUserData *u = &comp->d.user;
+    const DetourTarget *target = &u->pendingTarget;
     double rho, w, s[5];
     s[0] = R(VR_x); s[1] = R(VR_y); s[2] = R(VR_theta); s[3] = R(VR_v); s[4] = R(VR_omega);
     if (B(VR_predict_delay) && I(VR_delay_samples) > 0) predictState(comp, s);
-    if (!evaluateLaw(comp, s, e, &rho)) return 0;
+    if (I(VR_deadlock_mode) == 1) {
+        double par[CTL_N_PARAMETERS];
+        Supervisor sv;
+        kernelParameters(comp, par);
+        initSupervisor(comp, par, &sv);
+        const double tk = comp->startTime + u->nextSample * R(VR_Ts); /* the sample instant */
+        u->pendingTarget = advance(&sv, &u->target, s, tk);
+    } else {
+        u->pendingTarget = u->target;
+    }
+    if (target->forward) { /* the mirrored unicycle (theta + pi, -v, -u1): same CBF rows */
+        s[2] = s[2] + M_PI;
+        s[3] = -s[3];
+    }
+    if (!evaluateLaw(comp, s, target, e, &rho)) return 0;
     w = parkingWeight(rho, R(VR_rho_min));
     e->u1 = w * e->u1 + (1.0 - w) * (-R(VR_k_z) * s[3]);
     e->u2 = w * e->u2 + (1.0 - w) * (-R(VR_k_omega) * s[4]);
     saturate(comp, &e->u1, &e->u2);
+    if (target->forward) {
+        e->u1 = -e->u1;
+        e->delta1 = -e->delta1;
+    }
     return 1;
 }
 
@@ -288,10 +600,7 @@ static int solveMulti(ModelInstance *comp, const double L1[2], double b1, const 
 static int cbfRows(ModelInstance *comp, const double s[5], const double *par, const double *k,
                    double rho_r, CbfRow *rows)
 {
-    /* n_obstacles is range-checked at the exit of Initialization Mode; before that (a get
-     * in Initialization Mode) clamp it so that no table is read out of bounds. */
-    const int n = I(VR_n_obstacles) < 1 ? 1
-                : I(VR_n_obstacles) > MAX_OBSTACLES ? MAX_OBSTACLES : I(VR_n_obstacles);
+    const int n = nObstacles(comp);
     for (int i = 0; i < n; i++) {
         double in[CTL_N_OBSTACLE_INPUTS], o[CTL_N_OBSTACLE_OUTPUTS], c[6];
         const double *src = k;
@@ -371,20 +680,30 @@ static void saturate(ModelInstance *comp, double *u1, double *u2)
     if (R(VR_u2_max) > 0.0) *u2 = fmin(R(VR_u2_max), fmax(-R(VR_u2_max), *u2));
 }
 
-/* The control law at state s = (x, y, theta, v, omega), before the parking blend. */
-static int evaluateLaw(ModelInstance *comp, const double s[5], Evaluation *e, double *rho_out)
+/* The control law at state s = (x, y, theta, v, omega), before the parking blend; the
+ * CLF about ``target`` (controllers.py: Controller.kernel). */
+static int evaluateLaw(ModelInstance *comp, const double s[5], const DetourTarget *target,
+                       Evaluation *e, double *rho_out)
 {
     const double x = s[0], y = s[1], theta = s[2], v = s[3], omega = s[4];
-    const double rho = hypot(x, y), phi = atan2(y, x);
+    double rho, phi, alpha;
+    if (target->detour) { /* polar coordinates of the pose relative to the target */
+        double q[3];
+        targetFrameState(s, target, q);
+        rho = hypot(q[0], q[1]);
+        phi = atan2(q[1], q[0]);
+        alpha = wrapAngle(q[2] - phi);
+    } else {
+        rho = hypot(x, y);
+        phi = atan2(y, x);
+        alpha = wrapAngle(theta - phi);
+    }
     const double rho_r = fmax(rho, R(VR_rho_min));
     double in[CTL_N_INPUTS], par[CTL_N_PARAMETERS], k[CTL_N_OUTPUTS];
-    in[CTL_IN_rho] = rho_r; in[CTL_IN_phi] = phi; in[CTL_IN_alpha] = wrapAngle(theta - phi);
+    in[CTL_IN_rho] = rho_r; in[CTL_IN_phi] = phi; in[CTL_IN_alpha] = alpha;
     in[CTL_IN_x] = x; in[CTL_IN_y] = y; in[CTL_IN_theta] = theta;
     in[CTL_IN_v] = v; in[CTL_IN_omega] = omega;
-    fillKernelParameters(comp, par);
-    par[CTL_PAR_p11] = comp->d.user.P[0];
-    par[CTL_PAR_p12] = comp->d.user.P[1];
-    par[CTL_PAR_p22] = comp->d.user.P[2];
+    kernelParameters(comp, par);
     ctl_kernel(in, par, k);
     *rho_out = rho;
 
@@ -507,6 +826,9 @@ void calculateValues(ModelInstance *comp)
         B(VR_safe) = e.safe ? fmi2True : fmi2False;
         B(VR_margin_ok) = e.marginOk ? fmi2True : fmi2False;
         B(VR_feasible) = e.feasible ? fmi2True : fmi2False;
+        B(VR_detour) = s->pendingTarget.detour ? fmi2True : fmi2False;
+        R(VR_target_x) = s->pendingTarget.x;
+        R(VR_target_y) = s->pendingTarget.y;
     } else {
         s->pendingValid = 0;
         R(VR_h) = s->last[0]; R(VR_B) = s->last[1]; R(VR_V) = s->last[2];
@@ -516,6 +838,9 @@ void calculateValues(ModelInstance *comp)
         B(VR_safe) = s->lastSafe ? fmi2True : fmi2False;
         B(VR_margin_ok) = s->lastMarginOk ? fmi2True : fmi2False;
         B(VR_feasible) = s->lastFeasible ? fmi2True : fmi2False;
+        B(VR_detour) = s->target.detour ? fmi2True : fmi2False; /* the last sample's */
+        R(VR_target_x) = s->target.x;
+        R(VR_target_y) = s->target.y;
     }
     if (back == 0) {
         R(VR_u1) = s->pending[0];
@@ -553,6 +878,7 @@ fmi2Status doStep(ModelInstance *comp, fmi2Real t, fmi2Real h)
     s->lastSafe = B(VR_safe) == fmi2True;
     s->lastMarginOk = B(VR_margin_ok) == fmi2True;
     s->lastFeasible = B(VR_feasible) == fmi2True;
+    s->target = s->pendingTarget;
     const int relaxedNow = !s->lastFeasible && !s->wasRelaxed;
     if (relaxedNow)
         logWarning(comp, "t = %g: the CBF constraints and the input limits cannot all hold; "

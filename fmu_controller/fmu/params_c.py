@@ -1,7 +1,8 @@
 """Render ``params.h`` and ``params.c`` of the controller FMU from the Python definitions.
 
 ``params.h`` carries every constant the C code shares with Python (modes, sample
-tolerance, predictor steps, margin iterations, QP tolerance); ``params.c`` the parameter
+tolerance, predictor steps, margin iterations, QP tolerance, the radii, limits and guard
+indices of the deadlock remedy); ``params.c`` the parameter
 start values, the range checks (``params.COMPONENT_BOUNDS`` and ``params.RANGES``, with
 the same messages as Python) and the kernel parameter vector. Nothing here is copied by
 hand into ``model.c``.
@@ -12,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import fields
 
-from fmu_controller import component, controllers, multi_qp, qp
+from fmu_controller import component, controllers, detour, multi_qp, qp
 from fmu_controller.generated import kernel as _kernel
 from fmu_controller.params import (
     COMPONENT_BOUNDS,
@@ -46,6 +47,26 @@ CONSTANTS = {
     "RELAXATION_MARGIN": (multi_qp.RELAXATION_MARGIN, "multi_qp.RELAXATION_MARGIN"),
     "ACTIVE_LIMIT_U1": (multi_qp.ACTIVE_LIMIT_U1, "multi_qp.ACTIVE_LIMIT_U1"),
     "ACTIVE_LIMIT_U2": (multi_qp.ACTIVE_LIMIT_U2, "multi_qp.ACTIVE_LIMIT_U2"),
+    **{
+        name: (getattr(detour, name), f"detour.{name}")
+        for name in (
+            "R_ENTER",
+            "R_NEAR",
+            "R_LEAVE",
+            "R_WAYPOINT",
+            "R_ARRIVE",
+            "TURN_MIN",
+            "TURN_MAX",
+            "MAX_NEST",
+            "DWELL",
+            "GUARD_OFF",
+            "N_GUARDS",
+            "GUARD_BLOCKED",
+            "GUARD_VISIBLE",
+            "GUARD_ARRIVED",
+            "GUARD_WAY_BLOCKED",
+        )
+    },
 }
 
 

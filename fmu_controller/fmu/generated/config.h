@@ -3,10 +3,10 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{d467a09e-9914-9ae5-e3d8-3c2c16524d9b}"
-#define N_REALS 79
-#define N_INTEGERS 5
-#define N_BOOLEANS 4
+#define MODEL_GUID "{03e05fcd-a104-ab67-c119-caac93b86f60}"
+#define N_REALS 81
+#define N_INTEGERS 6
+#define N_BOOLEANS 5
 #define NX 0
 #define HAS_MODEL_EXCHANGE 0
 #define HAS_DO_STEP 1
@@ -25,84 +25,97 @@
 #define VR_delta2 11 /* Real delta2 */
 #define VR_margin_nu 12 /* Real margin_nu */
 #define VR_cbf_slack 13 /* Real cbf_slack */
+#define VR_target_x 14 /* Real target_x */
+#define VR_target_y 15 /* Real target_y */
 #define VR_active_set 0 /* Integer active_set */
 #define VR_safe 0 /* Boolean safe */
 #define VR_margin_ok 1 /* Boolean margin_ok */
 #define VR_feasible 2 /* Boolean feasible */
+#define VR_detour 3 /* Boolean detour */
 #define VR_mode 1 /* Integer mode */
-#define VR_Ts 14 /* Real Ts */
+#define VR_Ts 16 /* Real Ts */
 #define VR_delay_samples 2 /* Integer delay_samples */
 #define VR_margin_mode 3 /* Integer margin_mode */
-#define VR_predict_delay 3 /* Boolean predict_delay */
-#define VR_lambda 15 /* Real lambda */
-#define VR_k_rho 16 /* Real k_rho */
-#define VR_k_alpha 17 /* Real k_alpha */
-#define VR_k_z 18 /* Real k_z */
-#define VR_k_omega 19 /* Real k_omega */
-#define VR_nu 20 /* Real nu */
-#define VR_mu 21 /* Real mu */
-#define VR_m 22 /* Real m */
-#define VR_gamma 23 /* Real gamma */
-#define VR_eps 24 /* Real eps */
-#define VR_H_v 25 /* Real H_v */
-#define VR_H_omega 26 /* Real H_omega */
-#define VR_alpha_B 27 /* Real alpha_B */
-#define VR_rho_min 28 /* Real rho_min */
-#define VR_u1_max 29 /* Real u1_max */
-#define VR_u2_max 30 /* Real u2_max */
-#define VR_n_obstacles 4 /* Integer n_obstacles */
-#define VR_h1_c0 31 /* Real h1_c0 */
-#define VR_h1_cx 32 /* Real h1_cx */
-#define VR_h1_cy 33 /* Real h1_cy */
-#define VR_h1_cxx 34 /* Real h1_cxx */
-#define VR_h1_cxy 35 /* Real h1_cxy */
-#define VR_h1_cyy 36 /* Real h1_cyy */
-#define VR_h2_c0 37 /* Real h2_c0 */
-#define VR_h2_cx 38 /* Real h2_cx */
-#define VR_h2_cy 39 /* Real h2_cy */
-#define VR_h2_cxx 40 /* Real h2_cxx */
-#define VR_h2_cxy 41 /* Real h2_cxy */
-#define VR_h2_cyy 42 /* Real h2_cyy */
-#define VR_h3_c0 43 /* Real h3_c0 */
-#define VR_h3_cx 44 /* Real h3_cx */
-#define VR_h3_cy 45 /* Real h3_cy */
-#define VR_h3_cxx 46 /* Real h3_cxx */
-#define VR_h3_cxy 47 /* Real h3_cxy */
-#define VR_h3_cyy 48 /* Real h3_cyy */
-#define VR_h4_c0 49 /* Real h4_c0 */
-#define VR_h4_cx 50 /* Real h4_cx */
-#define VR_h4_cy 51 /* Real h4_cy */
-#define VR_h4_cxx 52 /* Real h4_cxx */
-#define VR_h4_cxy 53 /* Real h4_cxy */
-#define VR_h4_cyy 54 /* Real h4_cyy */
-#define VR_h5_c0 55 /* Real h5_c0 */
-#define VR_h5_cx 56 /* Real h5_cx */
-#define VR_h5_cy 57 /* Real h5_cy */
-#define VR_h5_cxx 58 /* Real h5_cxx */
-#define VR_h5_cxy 59 /* Real h5_cxy */
-#define VR_h5_cyy 60 /* Real h5_cyy */
-#define VR_h6_c0 61 /* Real h6_c0 */
-#define VR_h6_cx 62 /* Real h6_cx */
-#define VR_h6_cy 63 /* Real h6_cy */
-#define VR_h6_cxx 64 /* Real h6_cxx */
-#define VR_h6_cxy 65 /* Real h6_cxy */
-#define VR_h6_cyy 66 /* Real h6_cyy */
-#define VR_h7_c0 67 /* Real h7_c0 */
-#define VR_h7_cx 68 /* Real h7_cx */
-#define VR_h7_cy 69 /* Real h7_cy */
-#define VR_h7_cxx 70 /* Real h7_cxx */
-#define VR_h7_cxy 71 /* Real h7_cxy */
-#define VR_h7_cyy 72 /* Real h7_cyy */
-#define VR_h8_c0 73 /* Real h8_c0 */
-#define VR_h8_cx 74 /* Real h8_cx */
-#define VR_h8_cy 75 /* Real h8_cy */
-#define VR_h8_cxx 76 /* Real h8_cxx */
-#define VR_h8_cxy 77 /* Real h8_cxy */
-#define VR_h8_cyy 78 /* Real h8_cyy */
+#define VR_deadlock_mode 4 /* Integer deadlock_mode */
+#define VR_predict_delay 4 /* Boolean predict_delay */
+#define VR_lambda 17 /* Real lambda */
+#define VR_k_rho 18 /* Real k_rho */
+#define VR_k_alpha 19 /* Real k_alpha */
+#define VR_k_z 20 /* Real k_z */
+#define VR_k_omega 21 /* Real k_omega */
+#define VR_nu 22 /* Real nu */
+#define VR_mu 23 /* Real mu */
+#define VR_m 24 /* Real m */
+#define VR_gamma 25 /* Real gamma */
+#define VR_eps 26 /* Real eps */
+#define VR_H_v 27 /* Real H_v */
+#define VR_H_omega 28 /* Real H_omega */
+#define VR_alpha_B 29 /* Real alpha_B */
+#define VR_rho_min 30 /* Real rho_min */
+#define VR_u1_max 31 /* Real u1_max */
+#define VR_u2_max 32 /* Real u2_max */
+#define VR_n_obstacles 5 /* Integer n_obstacles */
+#define VR_h1_c0 33 /* Real h1_c0 */
+#define VR_h1_cx 34 /* Real h1_cx */
+#define VR_h1_cy 35 /* Real h1_cy */
+#define VR_h1_cxx 36 /* Real h1_cxx */
+#define VR_h1_cxy 37 /* Real h1_cxy */
+#define VR_h1_cyy 38 /* Real h1_cyy */
+#define VR_h2_c0 39 /* Real h2_c0 */
+#define VR_h2_cx 40 /* Real h2_cx */
+#define VR_h2_cy 41 /* Real h2_cy */
+#define VR_h2_cxx 42 /* Real h2_cxx */
+#define VR_h2_cxy 43 /* Real h2_cxy */
+#define VR_h2_cyy 44 /* Real h2_cyy */
+#define VR_h3_c0 45 /* Real h3_c0 */
+#define VR_h3_cx 46 /* Real h3_cx */
+#define VR_h3_cy 47 /* Real h3_cy */
+#define VR_h3_cxx 48 /* Real h3_cxx */
+#define VR_h3_cxy 49 /* Real h3_cxy */
+#define VR_h3_cyy 50 /* Real h3_cyy */
+#define VR_h4_c0 51 /* Real h4_c0 */
+#define VR_h4_cx 52 /* Real h4_cx */
+#define VR_h4_cy 53 /* Real h4_cy */
+#define VR_h4_cxx 54 /* Real h4_cxx */
+#define VR_h4_cxy 55 /* Real h4_cxy */
+#define VR_h4_cyy 56 /* Real h4_cyy */
+#define VR_h5_c0 57 /* Real h5_c0 */
+#define VR_h5_cx 58 /* Real h5_cx */
+#define VR_h5_cy 59 /* Real h5_cy */
+#define VR_h5_cxx 60 /* Real h5_cxx */
+#define VR_h5_cxy 61 /* Real h5_cxy */
+#define VR_h5_cyy 62 /* Real h5_cyy */
+#define VR_h6_c0 63 /* Real h6_c0 */
+#define VR_h6_cx 64 /* Real h6_cx */
+#define VR_h6_cy 65 /* Real h6_cy */
+#define VR_h6_cxx 66 /* Real h6_cxx */
+#define VR_h6_cxy 67 /* Real h6_cxy */
+#define VR_h6_cyy 68 /* Real h6_cyy */
+#define VR_h7_c0 69 /* Real h7_c0 */
+#define VR_h7_cx 70 /* Real h7_cx */
+#define VR_h7_cy 71 /* Real h7_cy */
+#define VR_h7_cxx 72 /* Real h7_cxx */
+#define VR_h7_cxy 73 /* Real h7_cxy */
+#define VR_h7_cyy 74 /* Real h7_cyy */
+#define VR_h8_c0 75 /* Real h8_c0 */
+#define VR_h8_cx 76 /* Real h8_cx */
+#define VR_h8_cy 77 /* Real h8_cy */
+#define VR_h8_cxx 78 /* Real h8_cxx */
+#define VR_h8_cxy 79 /* Real h8_cxy */
+#define VR_h8_cyy 80 /* Real h8_cyy */
 
 
 #define HAS_MODEL_USER_DATA 1
 #define MAX_DELAY_SAMPLES 1000
+/* The discrete state of the deadlock remedy (fmu_controller.detour.Target). */
+typedef struct {
+    int detour;               /* 1: a waypoint, 0: the goal (the origin, theta = 0) */
+    int forward;              /* the waypoint is approached driving forwards (mirrored) */
+    int obstacle;             /* index of the keep-out ellipse gone around, -1 none */
+    double x, y, theta;       /* the target pose */
+    double since;             /* time of the last switch (-inf: none yet) */
+    int sides[8];          /* side each obstacle is passed on: +1, -1, 0 not chosen */
+} DetourTarget;
 typedef struct {
     double P[3];              /* Lyapunov matrix (p11, p12, p22) */
     int nextSample;           /* index k of the next sample instant */
@@ -112,6 +125,8 @@ typedef struct {
     int pendingValid;
     double last[7];           /* h, B, V, delta1, delta2, margin_nu, cbf_slack of the last sample */
     int lastActiveSet, lastSafe, wasUnsafe, lastMarginOk, marginFailed, lastFeasible, wasRelaxed;
+    DetourTarget target;      /* the remedy's target after the last sample (committed) */
+    DetourTarget pendingTarget; /* its value at a due communication point */
 } ModelUserData;
 
 

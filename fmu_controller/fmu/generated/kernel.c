@@ -223,3 +223,79 @@ void ctl_obstacle_margin(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS], const do
     out[1] = H_omega*((t14)*(t14)) + H_v*t16 + 8/t17;
     out[2] = 2*T_hold*(H_omega*((U2)*(U2)) + H_v*((U1)*(U1)) + 128*t16*((t18)*(t18))/((t17)*(t17)*(t17)) + 16*(2*t16*t9 + t18*(U1 + t14*t15))/((t17)*(t17)));
 }
+
+void ctl_frame(const double in[CTL_N_FRAME_INPUTS], const double par[CTL_N_PARAMETERS],
+                double out[CTL_N_FRAME_OUTPUTS])
+{
+    const double c0 = in[0];
+    const double cx = in[1];
+    const double cy = in[2];
+    const double cxx = in[3];
+    const double cxy = in[4];
+    const double cyy = in[5];
+    const double t0 = cxx*cyy;
+    const double t1 = ((cxy)*(cxy));
+    const double t2 = 2*cx*cyy - cxy*cy;
+    const double t3 = 4*t0 - t1;
+    const double t4 = 1.0/t3;
+    const double t5 = t2*t4;
+    const double t6 = t4*(cx*cxy - 2*cxx*cy);
+    const double t7 = cy*t6;
+    const double t8 = c0 - 1.0/2.0*cx*t5 + (1.0/2.0)*t7;
+    const double t9 = M_SQRT2;
+    const double t10 = 2*c0 - cx*t2*t4 + t7;
+    const double t11 = 1.0/t10;
+    const double t12 = cxx*t11;
+    const double t13 = (1.0/((t10)*(t10)));
+    const double t14 = -sqrt(t13*t3);
+    const double t15 = 2*t12 + t14;
+    const double t16 = t15*t9;
+    const double t17 = cyy*t11;
+    const double t18 = sqrt(-t12 - t14 - t17);
+    const double t19 = 1.0/t18;
+    const double t20 = (1.0/2.0)*t19;
+    const double t21 = cxy*t9/t8;
+    const double t22 = t14 + 2*t17;
+    const double t23 = t22*t9;
+    const double t24 = t18/(t1*t13 - t15*t22);
+    out[0] = t0 - 1.0/4.0*t1;
+    out[1] = -t5;
+    out[2] = t6;
+    out[3] = t8;
+    out[4] = -t16*t20;
+    out[5] = -1.0/4.0*t19*t21;
+    out[6] = -t20*t23;
+    out[7] = t23*t24;
+    out[8] = -1.0/2.0*t21*t24;
+    out[9] = t16*t24;
+}
+
+void ctl_segment(const double in[CTL_N_SEGMENT_INPUTS], const double par[CTL_N_PARAMETERS],
+                double out[CTL_N_SEGMENT_OUTPUTS])
+{
+    const double ax = in[0];
+    const double ay = in[1];
+    const double bx = in[2];
+    const double by = in[3];
+    const double c0 = in[4];
+    const double cx = in[5];
+    const double cy = in[6];
+    const double cxx = in[7];
+    const double cxy = in[8];
+    const double cyy = in[9];
+    const double t0 = ax*cx;
+    const double t1 = ay*cy;
+    const double t2 = ((ax)*(ax))*cxx;
+    const double t3 = ((ay)*(ay))*cyy;
+    const double t4 = ax*cxy;
+    const double t5 = ay*t4;
+    const double t6 = t2 + t3 + t5;
+    const double t7 = by*t4;
+    const double t8 = bx*cxy;
+    const double t9 = ay*t8;
+    const double t10 = 2*ax*bx*cxx;
+    const double t11 = 2*ay*by*cyy;
+    out[0] = c0 + t0 + t1 + t6;
+    out[1] = bx*cx + by*cy - t0 - t1 + t10 + t11 - 2*t2 - 2*t3 - 2*t5 + t7 + t9;
+    out[2] = ((bx)*(bx))*cxx + ((by)*(by))*cyy + by*t8 - t10 - t11 + t6 - t7 - t9;
+}

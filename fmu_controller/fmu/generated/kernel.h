@@ -102,6 +102,33 @@
 #define CTL_OMIN_cxx 10
 #define CTL_OMIN_cxy 11
 #define CTL_OMIN_cyy 12
+#define CTL_N_FRAME_INPUTS 6
+#define CTL_N_FRAME_OUTPUTS 10
+#define CTL_N_SEGMENT_INPUTS 10
+#define CTL_N_SEGMENT_OUTPUTS 3
+#define CTL_FOUT_det_Q 0
+#define CTL_FOUT_xc 1
+#define CTL_FOUT_yc 2
+#define CTL_FOUT_h_min 3
+#define CTL_FOUT_m11 4
+#define CTL_FOUT_m12 5
+#define CTL_FOUT_m22 6
+#define CTL_FOUT_i11 7
+#define CTL_FOUT_i12 8
+#define CTL_FOUT_i22 9
+#define CTL_SIN_ax 0
+#define CTL_SIN_ay 1
+#define CTL_SIN_bx 2
+#define CTL_SIN_by 3
+#define CTL_SIN_c0 4
+#define CTL_SIN_cx 5
+#define CTL_SIN_cy 6
+#define CTL_SIN_cxx 7
+#define CTL_SIN_cxy 8
+#define CTL_SIN_cyy 9
+#define CTL_SOUT_h0 0
+#define CTL_SOUT_h1 1
+#define CTL_SOUT_h2 2
 
 double ctl_sinc(double s);
 double ctl_dsinc(double s);
@@ -121,5 +148,11 @@ void ctl_obstacle(const double in[CTL_N_OBSTACLE_INPUTS],
 void ctl_obstacle_margin(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS],
                          const double par[CTL_N_PARAMETERS],
                          double out[CTL_N_MARGIN_OUTPUTS]);
+/* symbolic.frame_expressions(): a keep-out ellipse's center, h_min and M, M^-1. */
+void ctl_frame(const double in[CTL_N_FRAME_INPUTS], const double par[CTL_N_PARAMETERS],
+               double out[CTL_N_FRAME_OUTPUTS]);
+/* symbolic.segment_expressions(): h0, h1, h2 of h along a segment. */
+void ctl_segment(const double in[CTL_N_SEGMENT_INPUTS],
+                 const double par[CTL_N_PARAMETERS], double out[CTL_N_SEGMENT_OUTPUTS]);
 
 #endif

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="SafetyController"
-  guid="{d467a09e-9914-9ae5-e3d8-3c2c16524d9b}"
+  guid="{03e05fcd-a104-ab67-c119-caac93b86f60}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat"
@@ -78,6 +78,12 @@
     <ScalarVariable name="cbf_slack" valueReference="13" causality="output" variability="discrete" initial="calculated" description="slack sigma &gt;= 0 of the relaxed CBF rows at the last sample">
       <Real/>
     </ScalarVariable>
+    <ScalarVariable name="target_x" valueReference="14" causality="output" variability="discrete" initial="calculated" description="x of the CLF's target at the last sample (0: the goal)">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <ScalarVariable name="target_y" valueReference="15" causality="output" variability="discrete" initial="calculated" description="y of the CLF's target at the last sample (0: the goal)">
+      <Real unit="m"/>
+    </ScalarVariable>
     <ScalarVariable name="active_set" valueReference="0" causality="output" variability="discrete" initial="calculated" description="active QP constraints at the last sample, bits: 1 CLF, 2^k the CBF of obstacle k, 512 the limit u1_max, 1024 the limit u2_max (one obstacle: 0 none, 1 CLF, 2 CBF, 3 both)">
       <Integer/>
     </ScalarVariable>
@@ -90,10 +96,13 @@
     <ScalarVariable name="feasible" valueReference="2" causality="output" variability="discrete" initial="calculated" description="false if the CBF rows and the input limits could not all hold at the last sample (then every CBF row was relaxed by cbf_slack)">
       <Boolean/>
     </ScalarVariable>
+    <ScalarVariable name="detour" valueReference="3" causality="output" variability="discrete" initial="calculated" description="true if the deadlock remedy (deadlock_mode = 1) aimed the CLF at a detour waypoint at the last sample, false if at the goal">
+      <Boolean/>
+    </ScalarVariable>
     <ScalarVariable name="mode" valueReference="1" causality="parameter" variability="fixed" initial="exact" description="controller: 0 nominal, 1 pmn, 2 qp (in 0..2)">
       <Integer start="2"/>
     </ScalarVariable>
-    <ScalarVariable name="Ts" valueReference="14" causality="parameter" variability="fixed" initial="exact" description="sample period Ts in s (&gt; 0)">
+    <ScalarVariable name="Ts" valueReference="16" causality="parameter" variability="fixed" initial="exact" description="sample period Ts in s (&gt; 0)">
       <Real start="0.001" unit="s"/>
     </ScalarVariable>
     <ScalarVariable name="delay_samples" valueReference="2" causality="parameter" variability="fixed" initial="exact" description="computation delay d in samples: u computed at t_k is applied from t_(k+d) (in 0..1000)">
@@ -102,202 +111,205 @@
     <ScalarVariable name="margin_mode" valueReference="3" causality="parameter" variability="fixed" initial="exact" description="0: the paper's QP; 1: QP with the sampled-data CBF margin over a hold of Ts (docs/theory.md, section 5) (in 0..1)">
       <Integer start="0"/>
     </ScalarVariable>
-    <ScalarVariable name="predict_delay" valueReference="3" causality="parameter" variability="fixed" initial="exact" description="with delay_samples &gt; 0: evaluate the controller at the state predicted for the time its output will act">
+    <ScalarVariable name="deadlock_mode" valueReference="4" causality="parameter" variability="fixed" initial="exact" description="0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints around keep-out ellipses with hysteresis (docs/theory.md, section 7) (in 0..1)">
+      <Integer start="0"/>
+    </ScalarVariable>
+    <ScalarVariable name="predict_delay" valueReference="4" causality="parameter" variability="fixed" initial="exact" description="with delay_samples &gt; 0: evaluate the controller at the state predicted for the time its output will act">
       <Boolean start="false"/>
     </ScalarVariable>
-    <ScalarVariable name="lambda" valueReference="15" causality="parameter" variability="fixed" initial="exact" description="gain lambda of eq. (virtual)">
+    <ScalarVariable name="lambda" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="gain lambda of eq. (virtual)">
       <Real start="3.0"/>
     </ScalarVariable>
-    <ScalarVariable name="k_rho" valueReference="16" causality="parameter" variability="fixed" initial="exact" description="gain k_rho of eq. (virtual)">
+    <ScalarVariable name="k_rho" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="gain k_rho of eq. (virtual)">
       <Real start="2.0" unit="1/s"/>
     </ScalarVariable>
-    <ScalarVariable name="k_alpha" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="gain k_alpha of eq. (virtual)">
+    <ScalarVariable name="k_alpha" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="gain k_alpha of eq. (virtual)">
       <Real start="4.0" unit="1/s"/>
     </ScalarVariable>
-    <ScalarVariable name="k_z" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="gain k_z of eq. (u)">
+    <ScalarVariable name="k_z" valueReference="20" causality="parameter" variability="fixed" initial="exact" description="gain k_z of eq. (u)">
       <Real start="6.0" unit="1/s"/>
     </ScalarVariable>
-    <ScalarVariable name="k_omega" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="gain k_omega of eq. (u)">
+    <ScalarVariable name="k_omega" valueReference="21" causality="parameter" variability="fixed" initial="exact" description="gain k_omega of eq. (u)">
       <Real start="6.0" unit="1/s"/>
     </ScalarVariable>
-    <ScalarVariable name="nu" valueReference="20" causality="parameter" variability="fixed" initial="exact" description="weight nu of V = nu V1 + V2, eq. (Lyap2)">
+    <ScalarVariable name="nu" valueReference="22" causality="parameter" variability="fixed" initial="exact" description="weight nu of V = nu V1 + V2, eq. (Lyap2)">
       <Real start="10.0"/>
     </ScalarVariable>
-    <ScalarVariable name="mu" valueReference="21" causality="parameter" variability="fixed" initial="exact" description="weight mu of calV = mu ln(V+1) + U">
+    <ScalarVariable name="mu" valueReference="23" causality="parameter" variability="fixed" initial="exact" description="weight mu of calV = mu ln(V+1) + U">
       <Real start="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="m" valueReference="22" causality="parameter" variability="fixed" initial="exact" description="weight m of the relaxation delta in the gamma-m QP">
+    <ScalarVariable name="m" valueReference="24" causality="parameter" variability="fixed" initial="exact" description="weight m of the relaxation delta in the gamma-m QP">
       <Real start="2.0"/>
     </ScalarVariable>
-    <ScalarVariable name="gamma" valueReference="23" causality="parameter" variability="fixed" initial="exact" description="gain gamma of gamma_f in the gamma-m QP">
+    <ScalarVariable name="gamma" valueReference="25" causality="parameter" variability="fixed" initial="exact" description="gain gamma of gamma_f in the gamma-m QP">
       <Real start="1.5"/>
     </ScalarVariable>
-    <ScalarVariable name="eps" valueReference="24" causality="parameter" variability="fixed" initial="exact" description="weight eps of the CLF decay alpha, in (0, mu)">
+    <ScalarVariable name="eps" valueReference="26" causality="parameter" variability="fixed" initial="exact" description="weight eps of the CLF decay alpha, in (0, mu)">
       <Real start="0.5"/>
     </ScalarVariable>
-    <ScalarVariable name="H_v" valueReference="25" causality="parameter" variability="fixed" initial="exact" description="H[0,0] of B = 1/h + eta^T H eta">
+    <ScalarVariable name="H_v" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="H[0,0] of B = 1/h + eta^T H eta">
       <Real start="0.1"/>
     </ScalarVariable>
-    <ScalarVariable name="H_omega" valueReference="26" causality="parameter" variability="fixed" initial="exact" description="H[1,1] of B = 1/h + eta^T H eta">
+    <ScalarVariable name="H_omega" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="H[1,1] of B = 1/h + eta^T H eta">
       <Real start="0.1"/>
     </ScalarVariable>
-    <ScalarVariable name="alpha_B" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="gain of the linear class-K function alpha_B(s) = alpha_B s">
+    <ScalarVariable name="alpha_B" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="gain of the linear class-K function alpha_B(s) = alpha_B s">
       <Real start="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="rho_min" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="floor on rho in the divisions by rho (m)">
+    <ScalarVariable name="rho_min" valueReference="30" causality="parameter" variability="fixed" initial="exact" description="floor on rho in the divisions by rho (m)">
       <Real start="1e-06" unit="m"/>
     </ScalarVariable>
-    <ScalarVariable name="u1_max" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="limit |u1| &lt;= u1_max in m/s2, 0 = no limit">
+    <ScalarVariable name="u1_max" valueReference="31" causality="parameter" variability="fixed" initial="exact" description="limit |u1| &lt;= u1_max in m/s2, 0 = no limit">
       <Real start="0.0" unit="m/s2"/>
     </ScalarVariable>
-    <ScalarVariable name="u2_max" valueReference="30" causality="parameter" variability="fixed" initial="exact" description="limit |u2| &lt;= u2_max in rad/s2, 0 = no limit">
+    <ScalarVariable name="u2_max" valueReference="32" causality="parameter" variability="fixed" initial="exact" description="limit |u2| &lt;= u2_max in rad/s2, 0 = no limit">
       <Real start="0.0" unit="rad/s2"/>
     </ScalarVariable>
-    <ScalarVariable name="n_obstacles" valueReference="4" causality="parameter" variability="fixed" initial="exact" description="number of obstacles h_i &gt; 0 (in 1..8)">
+    <ScalarVariable name="n_obstacles" valueReference="5" causality="parameter" variability="fixed" initial="exact" description="number of obstacles h_i &gt; 0 (in 1..8)">
       <Integer start="1"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_c0" valueReference="31" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_c0" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cx" valueReference="32" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cx" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cy" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cy" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cxx" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cxx" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cxy" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cxy" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cyy" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cyy" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="-8.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_c0" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_c0" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cx" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cx" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cy" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cy" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cxx" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cxx" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cxy" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cxy" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cyy" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cyy" valueReference="44" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_c0" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_c0" valueReference="45" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cx" valueReference="44" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cx" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cy" valueReference="45" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cy" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cxx" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cxx" valueReference="48" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cxy" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cxy" valueReference="49" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cyy" valueReference="48" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cyy" valueReference="50" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_c0" valueReference="49" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_c0" valueReference="51" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cx" valueReference="50" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cx" valueReference="52" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cy" valueReference="51" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cy" valueReference="53" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cxx" valueReference="52" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cxx" valueReference="54" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cxy" valueReference="53" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cxy" valueReference="55" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cyy" valueReference="54" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cyy" valueReference="56" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_c0" valueReference="55" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_c0" valueReference="57" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cx" valueReference="56" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cx" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cy" valueReference="57" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cy" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cxx" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cxx" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cxy" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cxy" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cyy" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cyy" valueReference="62" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_c0" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_c0" valueReference="63" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cx" valueReference="62" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cx" valueReference="64" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cy" valueReference="63" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cy" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cxx" valueReference="64" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cxx" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cxy" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cxy" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cyy" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cyy" valueReference="68" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_c0" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_c0" valueReference="69" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cx" valueReference="68" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cx" valueReference="70" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cy" valueReference="69" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cy" valueReference="71" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cxx" valueReference="70" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cxx" valueReference="72" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cxy" valueReference="71" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cxy" valueReference="73" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cyy" valueReference="72" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cyy" valueReference="74" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_c0" valueReference="73" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_c0" valueReference="75" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cx" valueReference="74" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cx" valueReference="76" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cy" valueReference="75" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cy" valueReference="77" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cxx" valueReference="76" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cxx" valueReference="78" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cxy" valueReference="77" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cxy" valueReference="79" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cyy" valueReference="78" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cyy" valueReference="80" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
   </ModelVariables>
@@ -316,6 +328,9 @@
       <Unknown index="16" dependencies="1 2 3 4 5"/>
       <Unknown index="17" dependencies="1 2 3 4 5"/>
       <Unknown index="18" dependencies="1 2 3 4 5"/>
+      <Unknown index="19" dependencies="1 2 3 4 5"/>
+      <Unknown index="20" dependencies="1 2 3 4 5"/>
+      <Unknown index="21" dependencies="1 2 3 4 5"/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="6" dependencies="1 2 3 4 5"/>
@@ -331,6 +346,9 @@
       <Unknown index="16" dependencies="1 2 3 4 5"/>
       <Unknown index="17" dependencies="1 2 3 4 5"/>
       <Unknown index="18" dependencies="1 2 3 4 5"/>
+      <Unknown index="19" dependencies="1 2 3 4 5"/>
+      <Unknown index="20" dependencies="1 2 3 4 5"/>
+      <Unknown index="21" dependencies="1 2 3 4 5"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

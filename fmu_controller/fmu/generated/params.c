@@ -8,6 +8,7 @@ void setParameterStartValues(ModelInstance *comp)
     R(VR_Ts) = 0.001;
     I(VR_delay_samples) = 0;
     I(VR_margin_mode) = 0;
+    I(VR_deadlock_mode) = 0;
     B(VR_predict_delay) = fmi2False;
     R(VR_lambda) = 3.0;
     R(VR_k_rho) = 2.0;
@@ -92,6 +93,10 @@ fmi2Status checkParameterRanges(ModelInstance *comp)
     }
     if (I(VR_margin_mode) < 0 || I(VR_margin_mode) > 1) {
         logError(comp, "parameter margin_mode (0: the paper's QP; 1: QP with the sampled-data CBF margin over a hold of Ts (docs/theory.md, section 5)) must be in 0..1, got %d.", I(VR_margin_mode));
+        return fmi2Error;
+    }
+    if (I(VR_deadlock_mode) < 0 || I(VR_deadlock_mode) > 1) {
+        logError(comp, "parameter deadlock_mode (0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints around keep-out ellipses with hysteresis (docs/theory.md, section 7)) must be in 0..1, got %d.", I(VR_deadlock_mode));
         return fmi2Error;
     }
     if (!(R(VR_lambda) > 0.0)) {

@@ -17,6 +17,21 @@
 #define RELAXATION_MARGIN 1e-09 /* multi_qp.RELAXATION_MARGIN */
 #define ACTIVE_LIMIT_U1 512 /* multi_qp.ACTIVE_LIMIT_U1 */
 #define ACTIVE_LIMIT_U2 1024 /* multi_qp.ACTIVE_LIMIT_U2 */
+#define R_ENTER 1.2 /* detour.R_ENTER */
+#define R_NEAR 1.3 /* detour.R_NEAR */
+#define R_LEAVE 1.35 /* detour.R_LEAVE */
+#define R_WAYPOINT 1.5 /* detour.R_WAYPOINT */
+#define R_ARRIVE 0.5 /* detour.R_ARRIVE */
+#define TURN_MIN 0.39269908169872414 /* detour.TURN_MIN */
+#define TURN_MAX 0.7853981633974483 /* detour.TURN_MAX */
+#define MAX_NEST 3 /* detour.MAX_NEST */
+#define DWELL 0.1 /* detour.DWELL */
+#define GUARD_OFF 1.0 /* detour.GUARD_OFF */
+#define N_GUARDS 4 /* detour.N_GUARDS */
+#define GUARD_BLOCKED 0 /* detour.GUARD_BLOCKED */
+#define GUARD_VISIBLE 1 /* detour.GUARD_VISIBLE */
+#define GUARD_ARRIVED 2 /* detour.GUARD_ARRIVED */
+#define GUARD_WAY_BLOCKED 3 /* detour.GUARD_WAY_BLOCKED */
 
 void setParameterStartValues(ModelInstance *comp);
 fmi2Status checkParameterRanges(ModelInstance *comp);

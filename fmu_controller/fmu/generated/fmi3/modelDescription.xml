@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="SafetyController"
-  instantiationToken="{68d6c08f-8f8f-4784-deef-dc04984858ac}"
+  instantiationToken="{0cbca3aa-cbcd-f610-5737-4d3d07132e69}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat">
@@ -40,80 +40,84 @@
     <Float64 name="delta2" valueReference="12" causality="output" variability="discrete" initial="calculated" description="QP relaxation delta_2 at the last sample"/>
     <Float64 name="margin_nu" valueReference="13" causality="output" variability="discrete" initial="calculated" description="sampled-data margin nu_B of the CBF constraint at the last sample (0 unless margin_mode = 1 and certified)"/>
     <Float64 name="cbf_slack" valueReference="14" causality="output" variability="discrete" initial="calculated" description="slack sigma &gt;= 0 of the relaxed CBF rows at the last sample"/>
-    <Int32 name="active_set" valueReference="80" causality="output" variability="discrete" initial="calculated" description="active QP constraints at the last sample, bits: 1 CLF, 2^k the CBF of obstacle k, 512 the limit u1_max, 1024 the limit u2_max (one obstacle: 0 none, 1 CLF, 2 CBF, 3 both)"/>
-    <Boolean name="safe" valueReference="85" causality="output" variability="discrete" initial="calculated" description="h &gt; 0 at the last sample"/>
-    <Boolean name="margin_ok" valueReference="86" causality="output" variability="discrete" initial="calculated" description="false if margin_mode = 1 and the margin could not be met at the last sample (then the plain QP was applied)"/>
-    <Boolean name="feasible" valueReference="87" causality="output" variability="discrete" initial="calculated" description="false if the CBF rows and the input limits could not all hold at the last sample (then every CBF row was relaxed by cbf_slack)"/>
-    <Int32 name="mode" valueReference="81" causality="parameter" variability="fixed" initial="exact" description="controller: 0 nominal, 1 pmn, 2 qp (in 0..2)" start="2"/>
-    <Float64 name="Ts" valueReference="15" causality="parameter" variability="fixed" initial="exact" description="sample period Ts in s (&gt; 0)" start="0.001" unit="s"/>
-    <Int32 name="delay_samples" valueReference="82" causality="parameter" variability="fixed" initial="exact" description="computation delay d in samples: u computed at t_k is applied from t_(k+d) (in 0..1000)" start="0"/>
-    <Int32 name="margin_mode" valueReference="83" causality="parameter" variability="fixed" initial="exact" description="0: the paper's QP; 1: QP with the sampled-data CBF margin over a hold of Ts (docs/theory.md, section 5) (in 0..1)" start="0"/>
-    <Boolean name="predict_delay" valueReference="88" causality="parameter" variability="fixed" initial="exact" description="with delay_samples &gt; 0: evaluate the controller at the state predicted for the time its output will act" start="false"/>
-    <Float64 name="lambda" valueReference="16" causality="parameter" variability="fixed" initial="exact" description="gain lambda of eq. (virtual)" start="3.0"/>
-    <Float64 name="k_rho" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="gain k_rho of eq. (virtual)" start="2.0" unit="1/s"/>
-    <Float64 name="k_alpha" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="gain k_alpha of eq. (virtual)" start="4.0" unit="1/s"/>
-    <Float64 name="k_z" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="gain k_z of eq. (u)" start="6.0" unit="1/s"/>
-    <Float64 name="k_omega" valueReference="20" causality="parameter" variability="fixed" initial="exact" description="gain k_omega of eq. (u)" start="6.0" unit="1/s"/>
-    <Float64 name="nu" valueReference="21" causality="parameter" variability="fixed" initial="exact" description="weight nu of V = nu V1 + V2, eq. (Lyap2)" start="10.0"/>
-    <Float64 name="mu" valueReference="22" causality="parameter" variability="fixed" initial="exact" description="weight mu of calV = mu ln(V+1) + U" start="1.0"/>
-    <Float64 name="m" valueReference="23" causality="parameter" variability="fixed" initial="exact" description="weight m of the relaxation delta in the gamma-m QP" start="2.0"/>
-    <Float64 name="gamma" valueReference="24" causality="parameter" variability="fixed" initial="exact" description="gain gamma of gamma_f in the gamma-m QP" start="1.5"/>
-    <Float64 name="eps" valueReference="25" causality="parameter" variability="fixed" initial="exact" description="weight eps of the CLF decay alpha, in (0, mu)" start="0.5"/>
-    <Float64 name="H_v" valueReference="26" causality="parameter" variability="fixed" initial="exact" description="H[0,0] of B = 1/h + eta^T H eta" start="0.1"/>
-    <Float64 name="H_omega" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="H[1,1] of B = 1/h + eta^T H eta" start="0.1"/>
-    <Float64 name="alpha_B" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="gain of the linear class-K function alpha_B(s) = alpha_B s" start="1.0"/>
-    <Float64 name="rho_min" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="floor on rho in the divisions by rho (m)" start="1e-06" unit="m"/>
-    <Float64 name="u1_max" valueReference="30" causality="parameter" variability="fixed" initial="exact" description="limit |u1| &lt;= u1_max in m/s2, 0 = no limit" start="0.0" unit="m/s2"/>
-    <Float64 name="u2_max" valueReference="31" causality="parameter" variability="fixed" initial="exact" description="limit |u2| &lt;= u2_max in rad/s2, 0 = no limit" start="0.0" unit="rad/s2"/>
-    <Int32 name="n_obstacles" valueReference="84" causality="parameter" variability="fixed" initial="exact" description="number of obstacles h_i &gt; 0 (in 1..8)" start="1"/>
-    <Float64 name="h1_c0" valueReference="32" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="1.0"/>
-    <Float64 name="h1_cx" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="1.0"/>
-    <Float64 name="h1_cy" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="0.0"/>
-    <Float64 name="h1_cxx" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="0.0"/>
-    <Float64 name="h1_cxy" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="0.0"/>
-    <Float64 name="h1_cyy" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="-8.0"/>
-    <Float64 name="h2_c0" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
-    <Float64 name="h2_cx" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
-    <Float64 name="h2_cy" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
-    <Float64 name="h2_cxx" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
-    <Float64 name="h2_cxy" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
-    <Float64 name="h2_cyy" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
-    <Float64 name="h3_c0" valueReference="44" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
-    <Float64 name="h3_cx" valueReference="45" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
-    <Float64 name="h3_cy" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
-    <Float64 name="h3_cxx" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
-    <Float64 name="h3_cxy" valueReference="48" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
-    <Float64 name="h3_cyy" valueReference="49" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
-    <Float64 name="h4_c0" valueReference="50" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
-    <Float64 name="h4_cx" valueReference="51" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
-    <Float64 name="h4_cy" valueReference="52" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
-    <Float64 name="h4_cxx" valueReference="53" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
-    <Float64 name="h4_cxy" valueReference="54" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
-    <Float64 name="h4_cyy" valueReference="55" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
-    <Float64 name="h5_c0" valueReference="56" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
-    <Float64 name="h5_cx" valueReference="57" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
-    <Float64 name="h5_cy" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
-    <Float64 name="h5_cxx" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
-    <Float64 name="h5_cxy" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
-    <Float64 name="h5_cyy" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
-    <Float64 name="h6_c0" valueReference="62" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
-    <Float64 name="h6_cx" valueReference="63" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
-    <Float64 name="h6_cy" valueReference="64" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
-    <Float64 name="h6_cxx" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
-    <Float64 name="h6_cxy" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
-    <Float64 name="h6_cyy" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
-    <Float64 name="h7_c0" valueReference="68" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
-    <Float64 name="h7_cx" valueReference="69" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
-    <Float64 name="h7_cy" valueReference="70" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
-    <Float64 name="h7_cxx" valueReference="71" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
-    <Float64 name="h7_cxy" valueReference="72" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
-    <Float64 name="h7_cyy" valueReference="73" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
-    <Float64 name="h8_c0" valueReference="74" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
-    <Float64 name="h8_cx" valueReference="75" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
-    <Float64 name="h8_cy" valueReference="76" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
-    <Float64 name="h8_cxx" valueReference="77" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
-    <Float64 name="h8_cxy" valueReference="78" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
-    <Float64 name="h8_cyy" valueReference="79" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
+    <Float64 name="target_x" valueReference="15" causality="output" variability="discrete" initial="calculated" description="x of the CLF's target at the last sample (0: the goal)" unit="m"/>
+    <Float64 name="target_y" valueReference="16" causality="output" variability="discrete" initial="calculated" description="y of the CLF's target at the last sample (0: the goal)" unit="m"/>
+    <Int32 name="active_set" valueReference="82" causality="output" variability="discrete" initial="calculated" description="active QP constraints at the last sample, bits: 1 CLF, 2^k the CBF of obstacle k, 512 the limit u1_max, 1024 the limit u2_max (one obstacle: 0 none, 1 CLF, 2 CBF, 3 both)"/>
+    <Boolean name="safe" valueReference="88" causality="output" variability="discrete" initial="calculated" description="h &gt; 0 at the last sample"/>
+    <Boolean name="margin_ok" valueReference="89" causality="output" variability="discrete" initial="calculated" description="false if margin_mode = 1 and the margin could not be met at the last sample (then the plain QP was applied)"/>
+    <Boolean name="feasible" valueReference="90" causality="output" variability="discrete" initial="calculated" description="false if the CBF rows and the input limits could not all hold at the last sample (then every CBF row was relaxed by cbf_slack)"/>
+    <Boolean name="detour" valueReference="91" causality="output" variability="discrete" initial="calculated" description="true if the deadlock remedy (deadlock_mode = 1) aimed the CLF at a detour waypoint at the last sample, false if at the goal"/>
+    <Int32 name="mode" valueReference="83" causality="parameter" variability="fixed" initial="exact" description="controller: 0 nominal, 1 pmn, 2 qp (in 0..2)" start="2"/>
+    <Float64 name="Ts" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="sample period Ts in s (&gt; 0)" start="0.001" unit="s"/>
+    <Int32 name="delay_samples" valueReference="84" causality="parameter" variability="fixed" initial="exact" description="computation delay d in samples: u computed at t_k is applied from t_(k+d) (in 0..1000)" start="0"/>
+    <Int32 name="margin_mode" valueReference="85" causality="parameter" variability="fixed" initial="exact" description="0: the paper's QP; 1: QP with the sampled-data CBF margin over a hold of Ts (docs/theory.md, section 5) (in 0..1)" start="0"/>
+    <Int32 name="deadlock_mode" valueReference="86" causality="parameter" variability="fixed" initial="exact" description="0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints around keep-out ellipses with hysteresis (docs/theory.md, section 7) (in 0..1)" start="0"/>
+    <Boolean name="predict_delay" valueReference="92" causality="parameter" variability="fixed" initial="exact" description="with delay_samples &gt; 0: evaluate the controller at the state predicted for the time its output will act" start="false"/>
+    <Float64 name="lambda" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="gain lambda of eq. (virtual)" start="3.0"/>
+    <Float64 name="k_rho" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="gain k_rho of eq. (virtual)" start="2.0" unit="1/s"/>
+    <Float64 name="k_alpha" valueReference="20" causality="parameter" variability="fixed" initial="exact" description="gain k_alpha of eq. (virtual)" start="4.0" unit="1/s"/>
+    <Float64 name="k_z" valueReference="21" causality="parameter" variability="fixed" initial="exact" description="gain k_z of eq. (u)" start="6.0" unit="1/s"/>
+    <Float64 name="k_omega" valueReference="22" causality="parameter" variability="fixed" initial="exact" description="gain k_omega of eq. (u)" start="6.0" unit="1/s"/>
+    <Float64 name="nu" valueReference="23" causality="parameter" variability="fixed" initial="exact" description="weight nu of V = nu V1 + V2, eq. (Lyap2)" start="10.0"/>
+    <Float64 name="mu" valueReference="24" causality="parameter" variability="fixed" initial="exact" description="weight mu of calV = mu ln(V+1) + U" start="1.0"/>
+    <Float64 name="m" valueReference="25" causality="parameter" variability="fixed" initial="exact" description="weight m of the relaxation delta in the gamma-m QP" start="2.0"/>
+    <Float64 name="gamma" valueReference="26" causality="parameter" variability="fixed" initial="exact" description="gain gamma of gamma_f in the gamma-m QP" start="1.5"/>
+    <Float64 name="eps" valueReference="27" causality="parameter" variability="fixed" initial="exact" description="weight eps of the CLF decay alpha, in (0, mu)" start="0.5"/>
+    <Float64 name="H_v" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="H[0,0] of B = 1/h + eta^T H eta" start="0.1"/>
+    <Float64 name="H_omega" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="H[1,1] of B = 1/h + eta^T H eta" start="0.1"/>
+    <Float64 name="alpha_B" valueReference="30" causality="parameter" variability="fixed" initial="exact" description="gain of the linear class-K function alpha_B(s) = alpha_B s" start="1.0"/>
+    <Float64 name="rho_min" valueReference="31" causality="parameter" variability="fixed" initial="exact" description="floor on rho in the divisions by rho (m)" start="1e-06" unit="m"/>
+    <Float64 name="u1_max" valueReference="32" causality="parameter" variability="fixed" initial="exact" description="limit |u1| &lt;= u1_max in m/s2, 0 = no limit" start="0.0" unit="m/s2"/>
+    <Float64 name="u2_max" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="limit |u2| &lt;= u2_max in rad/s2, 0 = no limit" start="0.0" unit="rad/s2"/>
+    <Int32 name="n_obstacles" valueReference="87" causality="parameter" variability="fixed" initial="exact" description="number of obstacles h_i &gt; 0 (in 1..8)" start="1"/>
+    <Float64 name="h1_c0" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="1.0"/>
+    <Float64 name="h1_cx" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="1.0"/>
+    <Float64 name="h1_cy" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="0.0"/>
+    <Float64 name="h1_cxx" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="0.0"/>
+    <Float64 name="h1_cxy" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="0.0"/>
+    <Float64 name="h1_cyy" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)" start="-8.0"/>
+    <Float64 name="h2_c0" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
+    <Float64 name="h2_cx" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
+    <Float64 name="h2_cy" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
+    <Float64 name="h2_cxx" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
+    <Float64 name="h2_cxy" valueReference="44" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
+    <Float64 name="h2_cyy" valueReference="45" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)" start="0.0"/>
+    <Float64 name="h3_c0" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
+    <Float64 name="h3_cx" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
+    <Float64 name="h3_cy" valueReference="48" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
+    <Float64 name="h3_cxx" valueReference="49" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
+    <Float64 name="h3_cxy" valueReference="50" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
+    <Float64 name="h3_cyy" valueReference="51" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)" start="0.0"/>
+    <Float64 name="h4_c0" valueReference="52" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
+    <Float64 name="h4_cx" valueReference="53" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
+    <Float64 name="h4_cy" valueReference="54" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
+    <Float64 name="h4_cxx" valueReference="55" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
+    <Float64 name="h4_cxy" valueReference="56" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
+    <Float64 name="h4_cyy" valueReference="57" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)" start="0.0"/>
+    <Float64 name="h5_c0" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
+    <Float64 name="h5_cx" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
+    <Float64 name="h5_cy" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
+    <Float64 name="h5_cxx" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
+    <Float64 name="h5_cxy" valueReference="62" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
+    <Float64 name="h5_cyy" valueReference="63" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)" start="0.0"/>
+    <Float64 name="h6_c0" valueReference="64" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
+    <Float64 name="h6_cx" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
+    <Float64 name="h6_cy" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
+    <Float64 name="h6_cxx" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
+    <Float64 name="h6_cxy" valueReference="68" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
+    <Float64 name="h6_cyy" valueReference="69" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)" start="0.0"/>
+    <Float64 name="h7_c0" valueReference="70" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
+    <Float64 name="h7_cx" valueReference="71" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
+    <Float64 name="h7_cy" valueReference="72" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
+    <Float64 name="h7_cxx" valueReference="73" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
+    <Float64 name="h7_cxy" valueReference="74" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
+    <Float64 name="h7_cyy" valueReference="75" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)" start="0.0"/>
+    <Float64 name="h8_c0" valueReference="76" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
+    <Float64 name="h8_cx" valueReference="77" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
+    <Float64 name="h8_cy" valueReference="78" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
+    <Float64 name="h8_cxx" valueReference="79" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
+    <Float64 name="h8_cxy" valueReference="80" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
+    <Float64 name="h8_cyy" valueReference="81" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)" start="0.0"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="6" dependencies="1 2 3 4 5"/>
@@ -125,10 +129,13 @@
     <Output valueReference="12" dependencies="1 2 3 4 5"/>
     <Output valueReference="13" dependencies="1 2 3 4 5"/>
     <Output valueReference="14" dependencies="1 2 3 4 5"/>
-    <Output valueReference="80" dependencies="1 2 3 4 5"/>
-    <Output valueReference="85" dependencies="1 2 3 4 5"/>
-    <Output valueReference="86" dependencies="1 2 3 4 5"/>
-    <Output valueReference="87" dependencies="1 2 3 4 5"/>
+    <Output valueReference="15" dependencies="1 2 3 4 5"/>
+    <Output valueReference="16" dependencies="1 2 3 4 5"/>
+    <Output valueReference="82" dependencies="1 2 3 4 5"/>
+    <Output valueReference="88" dependencies="1 2 3 4 5"/>
+    <Output valueReference="89" dependencies="1 2 3 4 5"/>
+    <Output valueReference="90" dependencies="1 2 3 4 5"/>
+    <Output valueReference="91" dependencies="1 2 3 4 5"/>
     <InitialUnknown valueReference="6" dependencies="1 2 3 4 5"/>
     <InitialUnknown valueReference="7" dependencies="1 2 3 4 5"/>
     <InitialUnknown valueReference="8" dependencies="1 2 3 4 5"/>
@@ -138,9 +145,12 @@
     <InitialUnknown valueReference="12" dependencies="1 2 3 4 5"/>
     <InitialUnknown valueReference="13" dependencies="1 2 3 4 5"/>
     <InitialUnknown valueReference="14" dependencies="1 2 3 4 5"/>
-    <InitialUnknown valueReference="80" dependencies="1 2 3 4 5"/>
-    <InitialUnknown valueReference="85" dependencies="1 2 3 4 5"/>
-    <InitialUnknown valueReference="86" dependencies="1 2 3 4 5"/>
-    <InitialUnknown valueReference="87" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="15" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="16" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="82" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="88" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="89" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="90" dependencies="1 2 3 4 5"/>
+    <InitialUnknown valueReference="91" dependencies="1 2 3 4 5"/>
   </ModelStructure>
 </fmiModelDescription>
