@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from fmu_controller.controllers import Controller, ControlOutput
+from fmu_controller.detour import GOAL, Target
 from fmu_controller.params import COMPONENT_BOUNDS, EXAMPLE1, ControllerParams
 from fmu_controller.vocabulary import CONTROL_NAMES, DEFAULT_TS, MODES, STATE_NAMES
 
@@ -44,11 +45,14 @@ DIAGNOSTIC_NAMES = (
     "margin_ok",
     "feasible",
     "cbf_slack",
+    "detour",
+    "target_x",
+    "target_y",
 )
 OUTPUT_NAMES = (*CONTROL_NAMES, *DIAGNOSTIC_NAMES)
 #: The outputs that are not Reals (the FMU's Integer and Boolean outputs).
 INTEGER_OUTPUTS = ("active_set",)
-BOOLEAN_OUTPUTS = ("safe", "margin_ok", "feasible")
+BOOLEAN_OUTPUTS = ("safe", "margin_ok", "feasible", "detour")
 
 
 @dataclass
@@ -62,6 +66,8 @@ class _ComponentState:
     unsafe: bool = False  # the last sample was outside the safe set
     margin_failed: bool = False  # the last sample could not meet the margin
     relaxed: bool = False  # the last sample relaxed the CBF rows (QP infeasible)
+    target: Target = GOAL  # the deadlock remedy's target after the last sample
+    pending_target: Target = GOAL  # its value at the current point, if a sample
 
 
 def predict_state(
@@ -110,12 +116,16 @@ class SampledController:
     predict_delay : bool
         With d > 0, evaluate the controller at the state predicted for t_{k+d}
         (``predict_state``) instead of the measured one.
+    deadlock_mode : int
+        0: the paper's CLF about the goal; 1: the deadlock remedy (detour waypoints with
+        hysteresis, ``fmu_controller.detour``, docs/theory.md section 7). Its target is
+        advanced once per sample, at the state the controller is evaluated at.
 
     Raises
     ------
     ValueError
-        On a bad mode, Ts, delay_samples or margin_mode, naming it and the allowed range
-        (``params.COMPONENT_BOUNDS``).
+        On a bad mode, Ts, delay_samples, margin_mode or deadlock_mode, naming it and the
+        allowed range (``params.COMPONENT_BOUNDS``).
     """
 
     def __init__(
@@ -127,6 +137,7 @@ class SampledController:
         solver: str = "closed_form",
         margin_mode: int = 0,
         predict_delay: bool = False,
+        deadlock_mode: int = 0,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"parameter mode must be one of {MODES}, got {mode!r}")
@@ -139,7 +150,10 @@ class SampledController:
         self.delay_samples = delay_samples
         self.margin_mode = margin_mode
         self.predict_delay = bool(predict_delay)
-        self.controller = Controller(params, mode, solver, self.Ts if margin_mode else 0.0)
+        self.deadlock_mode = COMPONENT_BOUNDS["deadlock_mode"].check("deadlock_mode", deadlock_mode)
+        self.controller = Controller(
+            params, mode, solver, self.Ts if margin_mode else 0.0, self.deadlock_mode
+        )
         self.start_time = 0.0
         self._s: _ComponentState | None = None
 
@@ -211,6 +225,9 @@ class SampledController:
                 margin_ok=True,
                 feasible=True,
                 cbf_slack=0.0,
+                detour=False,
+                target_x=0.0,
+                target_y=0.0,
             )
         else:
             out.update({n: getattr(diag, n) for n in DIAGNOSTIC_NAMES})
@@ -232,6 +249,7 @@ class SampledController:
             s.held.append((sample.u1, sample.u2))
             del s.held[: -(self.delay_samples + 1)]
             s.last = sample
+            s.target = s.pending_target
             s.next_sample += 1
             if not sample.safe and not s.unsafe:
                 LOG.warning(
@@ -282,10 +300,15 @@ class SampledController:
             missing = [n for n, v in zip(STATE_NAMES, s.inputs, strict=True) if math.isnan(v)]
             raise ValueError(f"inputs {missing} were never set before the sample at t = {s.time:g}")
         d = self.delay_samples
+        state = s.inputs
         if self.predict_delay and d > 0:
             sent = [(0.0, 0.0)] * max(0, d - len(s.held)) + s.held[-d:]
-            return self.controller(predict_state(s.inputs, sent[-d:], self.Ts))
-        return self.controller(s.inputs)
+            state = predict_state(s.inputs, sent[-d:], self.Ts)
+        supervisor = self.controller.supervisor
+        if supervisor is not None:  # the remedy's switch at the sample instant t_k
+            t_k = self.sample_time(s.next_sample)
+            s.pending_target = supervisor.advance(s.target, state, t_k)
+        return self.controller(state, s.pending_target)
 
     def _held_now(self) -> tuple[float, float]:
         """The held value u_{j-d} of the hold interval [t_j, t_{j+1}) containing now.

@@ -14,14 +14,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from fmu_controller.detour import GOAL, Supervisor, Target, target_frame_state
 from fmu_controller.generated import kernel as _kernel
 from fmu_controller.lyapunov import lyapunov_P
 from fmu_controller.multi_qp import LimitedQPSolver, MultiSolution, box_bounds, solve_multi
-from fmu_controller.params import ControllerParams
+from fmu_controller.params import COMPONENT_BOUNDS, ControllerParams
 from fmu_controller.polar import polar_coordinates
 from fmu_controller.qp import (
     ACTIVE_NONE,
@@ -75,9 +76,13 @@ class ControlOutput:
     margin_ok: bool = True
     feasible: bool = True
     cbf_slack: float = 0.0
+    detour: bool = False
+    target_x: float = 0.0
+    target_y: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack"):
+        names = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack")
+        for name in (*names, "target_x", "target_y"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
 
@@ -94,6 +99,11 @@ class Controller:
         0 (default): the paper's QP. > 0: the QP's CBF constraint carries the
         sampled-data margin for a zero-order hold of this length (s), so that the CBF
         condition holds over the whole hold interval (docs/theory.md, section 5).
+    deadlock_mode : int
+        0 (default): the paper's CLF about the goal. 1: the deadlock remedy, a hybrid
+        target (``fmu_controller.detour``, docs/theory.md section 7): the caller keeps
+        the discrete state, advances it with ``supervisor.advance`` and passes it to
+        ``__call__``.
     """
 
     def __init__(
@@ -102,6 +112,7 @@ class Controller:
         mode: str = "qp",
         solver: str = "closed_form",
         margin_hold: float = 0.0,
+        deadlock_mode: int = 0,
     ) -> None:
         if mode not in MODE_INDEX:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -115,11 +126,17 @@ class Controller:
         self.margin_hold = float(margin_hold)
         self._kernel_params = kernel_parameters(params)
         self._limited = LimitedQPSolver("proxsuite" if solver == "proxsuite" else "exact")
+        self.deadlock_mode = COMPONENT_BOUNDS["deadlock_mode"].check("deadlock_mode", deadlock_mode)
+        self.supervisor = Supervisor(params, self._kernel_params) if deadlock_mode else None
 
-    def kernel(self, state: Sequence[float]) -> dict[str, float]:
-        """Every kernel output (symbolic.kernel_expressions) at a measured state."""
+    def kernel(self, state: Sequence[float], target: Target = GOAL) -> dict[str, float]:
+        """Every kernel output (symbolic.kernel_expressions) at a measured state; the
+        CLF part about ``target`` (the goal unless the deadlock remedy is on)."""
         x, y, theta, v, omega = check_state(state)
-        rho, phi, alpha = polar_coordinates(x, y, theta)
+        if target.detour:
+            rho, phi, alpha = polar_coordinates(*target_frame_state(state, target))
+        else:
+            rho, phi, alpha = polar_coordinates(x, y, theta)
         rho_r = max(float(rho), self.params.rho_min)
         values = _kernel.kernel(
             rho_r, float(phi), float(alpha), x, y, theta, v, omega, self._kernel_params
@@ -142,8 +159,17 @@ class Controller:
             for c in self.params.extra_obstacles
         ]
 
-    def __call__(self, state: Sequence[float]) -> ControlOutput:
-        k = self.kernel(state)
+    def __call__(self, state: Sequence[float], target: Target = GOAL) -> ControlOutput:
+        """The control at a measured state, with the CLF about ``target`` (the goal by
+        default; a waypoint of the deadlock remedy, docs/theory.md section 7)."""
+        if target.forward:  # the mirrored unicycle (theta + pi, -v, -u1): same CBF rows
+            x, y, theta, v, omega = check_state(state)
+            out = self._evaluate((x, y, theta + math.pi, -v, omega), target)
+            return replace(out, u1=-out.u1, delta1=-out.delta1)
+        return self._evaluate(state, target)
+
+    def _evaluate(self, state: Sequence[float], target: Target) -> ControlOutput:
+        k = self.kernel(state, target)
         cbfs = [k, *self.obstacle_terms(state, k["rho_r"])]  # obstacle 1 from the kernel
         v, omega = float(state[3]), float(state[4])
         brake = (-self.params.k_z * v, -self.params.k_omega * omega)
@@ -173,7 +199,20 @@ class Controller:
         w = parking_weight(k["rho"], self.params.rho_min)
         u = self.saturate(w * u[0] + (1 - w) * brake[0], w * u[1] + (1 - w) * brake[1])
         return ControlOutput(
-            *u, h, B, k["calV"], *delta, active, safe, nu, margin_ok, feasible, slack
+            *u,
+            h,
+            B,
+            k["calV"],
+            *delta,
+            active,
+            safe,
+            nu,
+            margin_ok,
+            feasible,
+            slack,
+            target.detour,
+            target.x,
+            target.y,
         )
 
     def saturate(self, u1: float, u2: float) -> tuple[float, float]:

@@ -94,6 +94,14 @@ def _obstacle_margin_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], lis
     return _cse(S.margin_expressions(S.COEFFICIENTS), S.OBSTACLE_MARGIN_INPUTS)
 
 
+def _frame_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    return _cse(S.frame_expressions(), S.FRAME_INPUTS)
+
+
+def _segment_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    return _cse(S.segment_expressions(), S.SEGMENT_INPUTS)
+
+
 def _check_order(assignments: list[tuple[sp.Symbol, sp.Expr]], inputs=S.INPUTS) -> None:
     known = set(inputs) | set(S.PARAMETERS)
     for sym, expr in assignments:
@@ -135,6 +143,10 @@ def python_source() -> str:
         f"MARGIN_OUTPUTS = {S.MARGIN_OUTPUTS!r}",
         f"OBSTACLE_INPUTS = {tuple(s.name for s in S.OBSTACLE_INPUTS)!r}",
         f"OBSTACLE_OUTPUTS = {S.OBSTACLE_OUTPUTS!r}",
+        f"FRAME_INPUTS = {tuple(s.name for s in S.FRAME_INPUTS)!r}",
+        f"FRAME_OUTPUTS = {S.FRAME_OUTPUTS!r}",
+        f"SEGMENT_INPUTS = {tuple(s.name for s in S.SEGMENT_INPUTS)!r}",
+        f"SEGMENT_OUTPUTS = {S.SEGMENT_OUTPUTS!r}",
     ]
     lines += _py_function(
         "kernel",
@@ -159,6 +171,18 @@ def python_source() -> str:
         S.OBSTACLE_MARGIN_INPUTS,
         *_obstacle_margin_assignments(),
         "symbolic.margin_expressions() of the obstacle (c0 .. cyy), in MARGIN_OUTPUTS order.",
+    )
+    lines += _py_function(
+        "frame",
+        S.FRAME_INPUTS,
+        *_frame_assignments(),
+        "symbolic.frame_expressions() of the obstacle (c0 .. cyy), in FRAME_OUTPUTS order.",
+    )
+    lines += _py_function(
+        "segment",
+        S.SEGMENT_INPUTS,
+        *_segment_assignments(),
+        "symbolic.segment_expressions(): h0, h1, h2 of h along the segment a -> b.",
     )
     return "\n".join(lines) + "\n"
 
@@ -216,6 +240,13 @@ def c_sources() -> tuple[str, str]:
         *(f"#define CTL_OIN_{s.name} {i}" for i, s in enumerate(S.OBSTACLE_INPUTS)),
         *(f"#define CTL_OOUT_{n} {i}" for i, n in enumerate(S.OBSTACLE_OUTPUTS)),
         *(f"#define CTL_OMIN_{s.name} {i}" for i, s in enumerate(S.OBSTACLE_MARGIN_INPUTS)),
+        f"#define CTL_N_FRAME_INPUTS {len(S.FRAME_INPUTS)}",
+        f"#define CTL_N_FRAME_OUTPUTS {len(S.FRAME_OUTPUTS)}",
+        f"#define CTL_N_SEGMENT_INPUTS {len(S.SEGMENT_INPUTS)}",
+        f"#define CTL_N_SEGMENT_OUTPUTS {len(S.SEGMENT_OUTPUTS)}",
+        *(f"#define CTL_FOUT_{n} {i}" for i, n in enumerate(S.FRAME_OUTPUTS)),
+        *(f"#define CTL_SIN_{s.name} {i}" for i, s in enumerate(S.SEGMENT_INPUTS)),
+        *(f"#define CTL_SOUT_{n} {i}" for i, n in enumerate(S.SEGMENT_OUTPUTS)),
         "",
         "double ctl_sinc(double s);",
         "double ctl_dsinc(double s);",
@@ -235,6 +266,12 @@ def c_sources() -> tuple[str, str]:
         "void ctl_obstacle_margin(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS],",
         "                         const double par[CTL_N_PARAMETERS],",
         "                         double out[CTL_N_MARGIN_OUTPUTS]);",
+        "/* symbolic.frame_expressions(): a keep-out ellipse's center, h_min and M, M^-1. */",
+        "void ctl_frame(const double in[CTL_N_FRAME_INPUTS], const double par[CTL_N_PARAMETERS],",
+        "               double out[CTL_N_FRAME_OUTPUTS]);",
+        "/* symbolic.segment_expressions(): h0, h1, h2 of h along a segment. */",
+        "void ctl_segment(const double in[CTL_N_SEGMENT_INPUTS],",
+        "                 const double par[CTL_N_PARAMETERS], double out[CTL_N_SEGMENT_OUTPUTS]);",
         "",
         "#endif",
     ]
@@ -269,6 +306,22 @@ def c_sources() -> tuple[str, str]:
             "CTL_N_MARGIN_OUTPUTS",
             S.OBSTACLE_MARGIN_INPUTS,
             *_obstacle_margin_assignments(),
+        ),
+        "",
+        *_c_function(
+            "ctl_frame",
+            "CTL_N_FRAME_INPUTS",
+            "CTL_N_FRAME_OUTPUTS",
+            S.FRAME_INPUTS,
+            *_frame_assignments(),
+        ),
+        "",
+        *_c_function(
+            "ctl_segment",
+            "CTL_N_SEGMENT_INPUTS",
+            "CTL_N_SEGMENT_OUTPUTS",
+            S.SEGMENT_INPUTS,
+            *_segment_assignments(),
         ),
     ]
     return "\n".join(header) + "\n", "\n".join(body) + "\n"

@@ -123,6 +123,14 @@ COMPONENT_BOUNDS: dict[str, Bounds] = {
         1,
         integer=True,
     ),
+    "deadlock_mode": Bounds(
+        "0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints "
+        "around keep-out ellipses with hysteresis (docs/theory.md, section 7)",
+        0,
+        True,
+        1,
+        integer=True,
+    ),
 }
 #: Defaults of the component parameters (predict_delay is a Boolean, default false).
 COMPONENT_DEFAULTS: dict[str, float | int | bool] = {
@@ -130,6 +138,7 @@ COMPONENT_DEFAULTS: dict[str, float | int | bool] = {
     "Ts": DEFAULT_TS,
     "delay_samples": 0,
     "margin_mode": 0,
+    "deadlock_mode": 0,
     "predict_delay": False,
 }
 PREDICT_DELAY_DESCRIPTION = (

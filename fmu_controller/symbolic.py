@@ -214,3 +214,53 @@ def margin_expressions(coefficients: tuple[sp.Expr, ...] = SAFE_SET) -> dict[str
 
 
 MARGIN_OUTPUTS = tuple(margin_expressions().keys())
+
+
+# ---------------------------------------------------------------------------
+# Geometry of the deadlock remedy (docs/theory.md, section 7): a keep-out ellipse
+# h = (p - c)^T Q (p - c) + h_min, Q > 0, h_min < 0, in its normalized coordinates
+# q = M (p - c), M = (Q / -h_min)^(1/2), where it is the unit disk; and h along a segment.
+
+ax, ay, bx, by = sp.symbols("ax ay bx by", real=True)
+FRAME_INPUTS = COEFFICIENTS
+SEGMENT_INPUTS = (ax, ay, bx, by, *COEFFICIENTS)
+
+
+def frame_expressions(coefficients: tuple[sp.Expr, ...] = COEFFICIENTS) -> dict[str, sp.Expr]:
+    """Ordered name -> expression: det Q, the center, h_min = h(center) and the entries of
+    M = (Q / -h_min)^(1/2) and of M^-1 (symmetric 2x2 square root, valid for Q > 0 and
+    h_min < 0, i.e. a keep-out ellipse)."""
+    k0, kx, ky, kxx, kxy, kyy = coefficients
+    det = kxx * kyy - kxy**2 / 4
+    xc = (kxy * ky - 2 * kyy * kx) / (4 * det)  # -Q^-1 (cx, cy) / 2
+    yc = (kxy * kx - 2 * kxx * ky) / (4 * det)
+    h_min = k0 + (kx * xc + ky * yc) / 2
+    n11, n12, n22 = kxx / -h_min, kxy / 2 / -h_min, kyy / -h_min  # N = Q / -h_min
+    s = sp.sqrt(n11 * n22 - n12**2)  # sqrt(det N)
+    t = sp.sqrt(n11 + n22 + 2 * s)  # sqrt(N) = (N + sqrt(det N) I) / t
+    m11, m12, m22 = (n11 + s) / t, n12 / t, (n22 + s) / t
+    dm = m11 * m22 - m12**2
+    return {
+        "det_Q": det,
+        "xc": xc,
+        "yc": yc,
+        "h_min": h_min,
+        "m11": m11,
+        "m12": m12,
+        "m22": m22,
+        "i11": m22 / dm,
+        "i12": -m12 / dm,
+        "i22": m11 / dm,
+    }
+
+
+def segment_expressions(coefficients: tuple[sp.Expr, ...] = COEFFICIENTS) -> dict[str, sp.Expr]:
+    """h(a + s (b - a)) = h0 + h1 s + h2 s^2 along the segment from a to b, s in [0, 1]."""
+    h = quadratic(coefficients)
+    s = sp.Symbol("s", real=True)
+    along = sp.expand(h.subs({x: ax + s * (bx - ax), y: ay + s * (by - ay)}, simultaneous=True))
+    return {f"h{i}": along.coeff(s, i) for i in range(3)}
+
+
+FRAME_OUTPUTS = tuple(frame_expressions().keys())
+SEGMENT_OUTPUTS = tuple(segment_expressions().keys())

@@ -15,12 +15,16 @@ MODES = ("nominal", "pmn", "qp")
 MODE_INDEX = {name: i for i, name in enumerate(MODES)}
 #: The paper's examples, shipped as ``cosim/scenarios/<name>.toml``.
 EXAMPLES = ("example1", "example2")
-#: Study variants: a mode, with the QP's sampled-data margin and/or delay predictor.
-VARIANTS = (*MODES, "qp+margin", "qp+predict", "qp+margin+predict")
+#: Study variants: a mode, with the QP's sampled-data margin and/or delay predictor, and
+#: the deadlock remedy (``+detour``, docs/theory.md section 7).
+VARIANTS = (*MODES, "qp+margin", "qp+predict", "qp+margin+predict", "qp+detour")
 #: Default sample period Ts (s) of the component, the FMU and a scenario.
 DEFAULT_TS = 1e-3
 
 
-def variant_name(mode: str, margin_mode: int = 0, predict_delay: bool = False) -> str:
+def variant_name(
+    mode: str, margin_mode: int = 0, predict_delay: bool = False, deadlock_mode: int = 0
+) -> str:
     """The study variant of a controller configuration (``qp+margin+predict``, ...)."""
-    return mode + ("+margin" if margin_mode else "") + ("+predict" if predict_delay else "")
+    options = ("+margin" if margin_mode else "") + ("+predict" if predict_delay else "")
+    return mode + options + ("+detour" if deadlock_mode else "")

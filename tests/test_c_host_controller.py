@@ -24,7 +24,8 @@ def _c_host_run(c_host, plant, ctrl, example, Ts, d, stop):
     for name, value in zip(STATES, START[example], strict=True):
         args += ["--set-plant", f"{pv[start_parameter(name)]}={value!r}"]
     for name, value in PARAMS[example].as_public_dict().items():
-        args += ["--set-controller", f"{cv[name]}={value!r}"]
+        kind = "--set-controller-int" if isinstance(value, int) else "--set-controller"
+        args += [kind, f"{cv[name]}={value!r}"]
     args += ["--set-controller", f"{cv['Ts']}={Ts!r}"]
     for name in STATES:
         args += ["--p2c", f"{pv[name]}:{cv[name]}", "--out", f"{name}={pv[name]}"]

@@ -17,8 +17,10 @@ from fmu_controller.params import EXAMPLE1, EXAMPLE2
 from fmu_controller.vocabulary import MODE_INDEX
 
 STATE = ("x", "y", "theta", "v", "omega")
-REALS = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack")
-BOOLEANS = ("safe", "margin_ok", "feasible")
+REALS = (
+    "u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack", "target_x", "target_y"
+)  # fmt: skip
+BOOLEANS = ("safe", "margin_ok", "feasible", "detour")
 
 
 @pytest.fixture(scope="module")

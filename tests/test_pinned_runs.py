@@ -40,7 +40,13 @@ RUNS = {
 
 #: Columns added after the pins (issue 14, several obstacles and limits), with the value
 #: they must take in every pinned run (one obstacle, no input limit).
-ADDED = {"controller.feasible": 1, "controller.cbf_slack": 0.0}
+ADDED = {
+    "controller.feasible": 1,
+    "controller.cbf_slack": 0.0,
+    "controller.detour": 0,
+    "controller.target_x": 0.0,
+    "controller.target_y": 0.0,
+}
 
 
 def _margin_predict_scenario(directory: Path) -> Path:

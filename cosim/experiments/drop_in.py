@@ -59,6 +59,7 @@ class ComponentSlave(Slave):
             solver=self.solver,
             margin_mode=int(given["margin_mode"]),
             predict_delay=bool(given["predict_delay"]),
+            deadlock_mode=int(given["deadlock_mode"]),
         )
         self.component.initialize(start_time)
 

@@ -27,7 +27,8 @@ import math
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -37,6 +38,7 @@ from scipy.integrate import OdeSolver, solve_ivp
 from cosim.experiments.metrics import RHO_SETTLE, summarize
 from cosim.experiments.scenarios import Scenario
 from fmu_controller.controllers import Controller
+from fmu_controller.detour import DWELL, GOAL, N_GUARDS, Supervisor, Target
 from fmu_controller.polar import polar_coordinates
 from fmu_controller.vocabulary import STATE_NAMES
 
@@ -68,6 +70,9 @@ DIAGNOSTICS = (
     "delta2",
     "feasible",
     "cbf_slack",
+    "detour",
+    "target_x",
+    "target_y",
 )
 
 
@@ -141,12 +146,13 @@ class ReferenceResult:
         return out
 
 
-def closed_loop_rhs(controller: Controller):
-    """f(t, state) of the continuous closed loop, raising SimulationError on failure."""
+def closed_loop_rhs(controller: Controller, target: Callable[[], Target] | None = None):
+    """f(t, state) of the continuous closed loop, raising SimulationError on failure;
+    ``target()`` is the deadlock remedy's target in force (None: the goal)."""
 
     def rhs(t: float, s: np.ndarray) -> list[float]:
         try:
-            out = controller(s)
+            out = controller(s) if target is None else controller(s, target())
         except ValueError as exc:  # non-finite state, infeasible QP
             raise SimulationError(
                 f"controller {controller.mode!r} failed at t = {t:.9g} s, "
@@ -169,12 +175,13 @@ def output_grid(stop_time: float, dt_out: float = DT_OUT) -> np.ndarray:
 
 
 def evaluate_along(
-    controller: Controller, states: np.ndarray
+    controller: Controller, states: np.ndarray, targets: Sequence[Target] | None = None
 ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-    """(u, h, diagnostics) of the controller at each row of ``states`` (n, 5)."""
-    cols = np.empty((states.shape[0], 10))
+    """(u, h, diagnostics) of the controller at each row of ``states`` (n, 5), with the
+    remedy's target of each row (``targets``, default the goal)."""
+    cols = np.empty((states.shape[0], 13))
     for i, s in enumerate(states):
-        o = controller(s)
+        o = controller(s) if targets is None else controller(s, targets[i])
         cols[i] = (
             o.u1,
             o.u2,
@@ -186,6 +193,9 @@ def evaluate_along(
             o.active_set,
             o.feasible,
             o.cbf_slack,
+            o.detour,
+            o.target_x,
+            o.target_y,
         )
     rho, phi, alpha = polar_coordinates(states[:, 0], states[:, 1], states[:, 2])
     diagnostics = {"rho": rho, "phi": phi, "alpha": alpha}
@@ -193,6 +203,9 @@ def evaluate_along(
     diagnostics["active_set"] = cols[:, 7].astype(int)
     diagnostics["feasible"] = cols[:, 8].astype(bool)
     diagnostics["cbf_slack"] = cols[:, 9].copy()
+    diagnostics["detour"] = cols[:, 10].astype(bool)
+    diagnostics["target_x"] = cols[:, 11].copy()
+    diagnostics["target_y"] = cols[:, 12].copy()
     return cols[:, :2].copy(), cols[:, 2].copy(), diagnostics
 
 
@@ -297,8 +310,9 @@ def simulate_reference(
     """
     if stop_time is not None:
         scenario = scenario.replace(stop_time=stop_time)
-    controller = Controller(scenario.params, scenario.controller)
     params = scenario.params
+    controller = Controller(params, scenario.controller, deadlock_mode=scenario.deadlock_mode)
+    supervisor = controller.supervisor
 
     def h_zero(t: float, s: np.ndarray) -> float:
         return float(params.h(s[0], s[1]))
@@ -316,56 +330,89 @@ def simulate_reference(
     rho_stiff.direction = -1
     rho_stiff.terminal = True
     grid = output_grid(scenario.stop_time, dt_out)
-    rhs = closed_loop_rhs(controller)
-    watch = _Watch(max_wall, max_nfev, scenario.stop_time, progress)
     t0, y0 = 0.0, np.asarray(scenario.initial_state, dtype=float)
-    ts, ys, events, methods = [], [], ([], []), []
+    target = GOAL if supervisor is None else supervisor.advance(GOAL, y0, 0.0)
+    switches = [(0.0, target)]  # the remedy's target from each time on
+    rhs = closed_loop_rhs(controller, None if supervisor is None else lambda: switches[-1][1])
+    guard_events = [] if supervisor is None else _guard_events(supervisor, switches)
+    watch = _Watch(max_wall, max_nfev, scenario.stop_time, progress)
+    ts, ys, events, methods = [], [], ([], []), [method]
     t_stiff, stopped = None, None
-    # Phase 1 with ``method``; once rho < RHO_STIFF the polar law (rates ~ v / rho)
-    # turns stiff, as does the creep in front of an obstacle (module docstring), and
-    # Radau finishes the run (docs/examples.md, "accuracy").
-    for phase_method, phase_events in (
-        (method, (h_zero, rho_settle, rho_stiff)),
-        ("Radau", (h_zero, rho_settle)),
-    ):
+    # With ``method`` until rho < RHO_STIFF, where the polar law (rates ~ v / rho) turns
+    # stiff, as does the creep in front of an obstacle (module docstring); then Radau
+    # (docs/examples.md, "accuracy"). The remedy's switches (``fmu_controller.detour``)
+    # end a segment at the event of their guard, or at the end of the dwell time.
+    while True:
+        phase_method = methods[-1]
+        base = [h_zero, rho_settle] + ([rho_stiff] if phase_method == method else [])
+        t_end, guards = scenario.stop_time, []
+        if supervisor is not None:
+            dwell_end = switches[-1][1].since + DWELL
+            if t0 < dwell_end:
+                t_end = min(t_end, dwell_end)
+            else:
+                guards = guard_events
+        t_eval = grid[(grid >= t0) & (grid <= t_end)]
+        extra = t_end < scenario.stop_time and (t_eval.size == 0 or t_eval[-1] < t_end)
+        if extra:  # the end of a dwell time between grid points: its state, not kept
+            t_eval = np.append(t_eval, t_end)
         sol = solve_ivp(
             rhs,
-            (t0, scenario.stop_time),
+            (t0, t_end),
             y0,
             method=watch.solver(phase_method),
-            t_eval=grid[grid >= t0],
-            events=phase_events,
+            t_eval=t_eval,
+            events=base + guards,
             rtol=rtol,
             atol=atol,
         )
         watch.nfev_done += int(sol.nfev)
-        methods.append(phase_method)
+        y_end = sol.y[:, -1] if np.size(sol.y) else y0
+        if extra and sol.status == 0:
+            sol.t, sol.y = sol.t[:-1], sol.y[:, :-1]
         if sol.status < 0 and watch.reason is None:
             raise SimulationError(
                 f"{scenario.name}/{scenario.controller}: integration failed at "
                 f"t = {sol.t[-1] if sol.t.size else t0:.9g} s: {sol.message}"
             )
-        ts.append(sol.t)
-        ys.append(sol.y)
+        ts.append(np.asarray(sol.t, dtype=float))
+        ys.append(np.asarray(sol.y, dtype=float).reshape(len(STATE_NAMES), -1))
         for i in range(2):
             events[i].extend(float(x) for x in sol.t_events[i])
-        if sol.status == 0:  # reached the stop time
-            break
+        if sol.status == 0:  # reached t_end
+            if t_end >= scenario.stop_time:
+                break
+            t0, y0 = t_end, y_end
+            new = supervisor.advance(switches[-1][1], y0, t0)
+            if new is not switches[-1][1]:
+                switches.append((t0, new))
+            continue
         if watch.reason == _Watch.STIFF:
             t0, y0 = watch.t, watch.y
             t_stiff = t0
-        elif watch.reason is not None:
+            methods.append("Radau")
+            continue
+        if watch.reason is not None:
             stopped = watch.reason
             break
-        else:
-            t0, y0 = float(sol.t_events[2][0]), sol.y_events[2][0]
+        fired = [i for i in range(len(base), len(base) + len(guards)) if sol.t_events[i].size]
+        if fired:  # a guard of the remedy: switch at its event
+            k = fired[0]
+            t0, y0 = float(sol.t_events[k][0]), sol.y_events[k][0]
+            new = supervisor.transition(switches[-1][1], y0, k - len(base))
+            switches.append((t0, replace(new, since=t0)))
+            continue
+        t0, y0 = float(sol.t_events[2][0]), sol.y_events[2][0]  # rho_stiff
+        methods.append("Radau")
     wall = time.perf_counter() - watch.start
     t_all = np.concatenate(ts)
     if not t_all.size:
         raise SimulationError(f"{scenario.name}/{scenario.controller}: {stopped}")
     keep = np.concatenate([[True], np.diff(t_all) > 0])  # a grid point on the switch
     t_out, states = t_all[keep], np.concatenate(ys, axis=1)[:, keep].T.copy()
-    u, h, diagnostics = evaluate_along(controller, states)
+    targets = None if supervisor is None else _targets_at(t_out, switches)
+    u, h, diagnostics = evaluate_along(controller, states, targets)
+    names = list(dict.fromkeys(methods))
     return ReferenceResult(
         scenario=scenario,
         t=t_out,
@@ -375,18 +422,41 @@ def simulate_reference(
         diagnostics=diagnostics,
         t_events={"h_zero": tuple(events[0]), "rho_settle": tuple(events[1])},
         solver={
-            "method": method if len(methods) == 1 else "+".join(methods),
+            "method": "+".join(names),
             "rtol": rtol,
             "atol": atol,
             "nfev": watch.nfev_done,
             "status": 0 if stopped is None else -1,
-            "message": "; ".join(methods) if stopped is None else stopped,
+            "message": "; ".join(names) if stopped is None else stopped,
             "wall_time": wall,
             "t_stiff": t_stiff,
+            "switches": len(switches) - 1,
         },
         complete=stopped is None,
         stopped=stopped,
     )
+
+
+def _guard_events(supervisor: Supervisor, switches: list[tuple[float, Target]]) -> list:
+    """solve_ivp event functions of the remedy's guards for the current target (terminal,
+    falling: a guard fires where it reaches 0 from above)."""
+
+    def make(k: int):
+        def guard(t: float, s: np.ndarray) -> float:
+            return supervisor.guards(switches[-1][1], s)[k]
+
+        guard.terminal = True
+        guard.direction = -1
+        return guard
+
+    return [make(k) for k in range(N_GUARDS)]
+
+
+def _targets_at(t: np.ndarray, switches: list[tuple[float, Target]]) -> list[Target]:
+    """The target in force at each time of ``t`` (the last switch at or before it)."""
+    times = np.array([s for s, _ in switches])
+    idx = np.searchsorted(times, t, side="right") - 1
+    return [switches[max(0, i)][1] for i in idx]
 
 
 def tolerance_check(

@@ -54,6 +54,7 @@ def controller_values(scenario: Scenario) -> dict[str, float | int]:
         "delay_samples": scenario.delay_samples,
         "margin_mode": scenario.margin_mode,
         "predict_delay": scenario.predict_delay,
+        "deadlock_mode": scenario.deadlock_mode,
     } | scenario.params.as_public_dict()
 
 
@@ -249,6 +250,7 @@ def run_config(
         "plant_steps_per_sample": scenario.plant_steps_per_sample,
         "margin_mode": scenario.margin_mode,
         "predict_delay": scenario.predict_delay,
+        "deadlock_mode": scenario.deadlock_mode,
         "coupling": info.get("coupling", COUPLINGS[0]),
         "clock": info.get("clock", CLOCKS[0]),
         "step_size": info.get("step_size"),

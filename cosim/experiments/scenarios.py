@@ -6,6 +6,7 @@ A scenario is a TOML file::
     description = "..."               # optional
     stop_time = 8.0                   # s, > 0
     controller = "qp"                 # "nominal" | "pmn" | "qp"
+    deadlock_mode = 0                 # 0 the paper, 1 detour waypoints (docs/theory.md 7)
 
     [initial_state]                   # all five required, finite, h(x, y) > 0
     x = 7.0
@@ -91,6 +92,7 @@ _TOP_KEYS = (
     "description",
     "stop_time",
     "controller",
+    "deadlock_mode",
     "initial_state",
     "params",
     "sampling",
@@ -228,6 +230,9 @@ class Scenario:
         Plant communication steps per controller sample (>= 1).
     margin_mode : int
         0: the paper's QP; 1: with the sampled-data CBF margin (docs/theory.md, sec. 5).
+    deadlock_mode : int
+        0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints around
+        keep-out ellipses (docs/theory.md, section 7), sampled and in continuous time.
     predict_delay : bool
         Evaluate the controller at the state predicted d Ts ahead.
     region : Region
@@ -254,6 +259,7 @@ class Scenario:
     plant_steps_per_sample: int = 1
     margin_mode: int = 0
     predict_delay: bool = False
+    deadlock_mode: int = 0
     region: Region = field(default_factory=Region)
     source: str | None = None
 
@@ -263,7 +269,7 @@ class Scenario:
         if self.controller not in MODES:
             raise ValueError(f"controller must be one of {MODES}, got {self.controller!r}")
         object.__setattr__(self, "stop_time", _positive_float("stop_time", self.stop_time))
-        for key in ("Ts", "delay_samples", "margin_mode"):  # the controller's own ranges
+        for key in ("Ts", "delay_samples", "margin_mode", "deadlock_mode"):  # their own ranges
             object.__setattr__(self, key, COMPONENT_BOUNDS[key].check(key, getattr(self, key)))
         for key, low in (("latency_steps", 0), ("plant_steps_per_sample", 1)):
             object.__setattr__(self, key, _int_at_least(key, getattr(self, key), low))
@@ -313,6 +319,7 @@ class Scenario:
             "description": self.description,
             "stop_time": self.stop_time,
             "controller": self.controller,
+            "deadlock_mode": self.deadlock_mode,
             "initial_state": dict(zip(STATE_NAMES, self.initial_state, strict=True)),
             "params": params,
             "limits": limits,
@@ -416,6 +423,7 @@ def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>") -> Scenario:
             description=doc.get("description", ""),
             stop_time=doc["stop_time"],
             controller=doc["controller"],
+            deadlock_mode=doc.get("deadlock_mode", COMPONENT_DEFAULTS["deadlock_mode"]),
             initial_state=tuple(init[k] for k in STATE_NAMES),
             params=params,
             region=Region(**region),

@@ -85,6 +85,7 @@ class RunConfig:
     predict_delay: bool = False
     engine: str = ENGINES[0]
     coupling: str = COUPLINGS[0]  # the master's coupling order (cosim.engine.master)
+    deadlock_mode: int = 0  # the deadlock remedy (docs/theory.md, section 7), also at Ts = 0
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -114,6 +115,7 @@ class RunConfig:
     def scenario_object(self) -> Scenario:
         sc = load_scenario(self.scenario)
         changes: dict[str, Any] = {"controller": self.controller}
+        changes["deadlock_mode"] = self.deadlock_mode
         if not self.continuous:
             changes.update(
                 Ts=self.Ts,
@@ -144,6 +146,7 @@ class SweepGrid:
     eps: Sequence[float | None] = (None,)
     margin_modes: Sequence[int] = (0,)
     predict_delay: Sequence[bool] = (False,)
+    deadlock_modes: Sequence[int] = (0,)
     random_ics: int = 0
     seed: int = 0
     stop_time: float | None = None
@@ -160,7 +163,7 @@ class SweepGrid:
         for sc in self.scenarios:
             ics: list[tuple[int | None, tuple[float, ...] | None]] = [(None, None)]
             ics += list(enumerate(random_initial_states(sc, self.random_ics, self.seed)))
-            for ctl, ts, d, lat, eps, mm, pd, (i, ic) in product(
+            for ctl, ts, d, lat, eps, mm, pd, dm, (i, ic) in product(
                 self.controllers,
                 self.Ts,
                 self.delay_samples,
@@ -168,6 +171,7 @@ class SweepGrid:
                 self.eps,
                 self.margin_modes,
                 self.predict_delay,
+                self.deadlock_modes,
                 ics,
             ):
                 if ts == 0:  # the continuous reference has no sampling options
@@ -189,6 +193,7 @@ class SweepGrid:
                         bool(pd),
                         self.engine,
                         self.coupling,
+                        int(dm),
                     )
                 )
         return list(dict.fromkeys(out)) + list(self.extra)

@@ -459,9 +459,14 @@ def write_study_page(doc: str | os.PathLike) -> Path:
     return doc
 
 
-#: Variant name -> (controller, margin_mode, predict_delay) (``fmu_controller.vocabulary``).
+#: Variant name -> (controller, margin_mode, predict_delay, deadlock_mode)
+#: (``fmu_controller.vocabulary``).
 VARIANT_OPTIONS = {
-    variant_name(c, m, p): (c, m, p) for c in MODES for m in (0, 1) for p in (False, True)
+    variant_name(c, m, p, dm): (c, m, p, dm)
+    for c in MODES
+    for m in (0, 1)
+    for p in (False, True)
+    for dm in (0, 1)
 }
 
 
@@ -476,7 +481,8 @@ def sweep_configs(
 ):
     """The study of any scenarios: the controllers and the extra variants (e.g.
     ``qp+margin``, ``qp+predict``: ``VARIANT_OPTIONS``) over Ts x d, and the continuous-time
-    reference (Ts = 0) of each controller once.
+    reference (Ts = 0) of each controller once, and of each ``+detour`` variant (the
+    remedy exists in continuous time; the margin and predictor do not).
 
     Raises
     ------
@@ -493,14 +499,15 @@ def sweep_configs(
         SweepGrid(controllers=list(controllers), Ts=[0.0, *Ts], delay_samples=delays, **common)
     ]
     for v in variants:
-        ctl, mm, pd = VARIANT_OPTIONS[v]
+        ctl, mm, pd, dm = VARIANT_OPTIONS[v]
         grids.append(
             SweepGrid(
                 controllers=[ctl],
-                Ts=list(Ts),
+                Ts=[0.0, *Ts] if dm and not (mm or pd) else list(Ts),
                 delay_samples=delays,
                 margin_modes=[mm],
                 predict_delay=[pd],
+                deadlock_modes=[dm],
                 **common,
             )
         )

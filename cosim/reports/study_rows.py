@@ -22,9 +22,12 @@ STUDY_DELAYS = (0, 1, 2)
 
 
 def variant(row: Row) -> str:
-    """Controller label incl. robust options (``qp+margin``, ``qp+predict``)."""
+    """Controller label incl. robust options (``qp+margin``, ``qp+predict``, ``qp+detour``)."""
     return variant_name(
-        row["controller"], row.get("margin_mode", 0), row.get("predict_delay", False)
+        row["controller"],
+        row.get("margin_mode", 0),
+        row.get("predict_delay", False),
+        row.get("deadlock_mode", 0),
     )
 
 

@@ -11,6 +11,10 @@ MARGIN_INPUTS = ('x', 'y', 'v', 'omega', 'U1', 'U2', 'T_hold')
 MARGIN_OUTPUTS = ('h_lo', 'B_hi', 'nu_B')
 OBSTACLE_INPUTS = ('rho', 'x', 'y', 'theta', 'v', 'omega', 'c0', 'cx', 'cy', 'cxx', 'cxy', 'cyy')
 OBSTACLE_OUTPUTS = ('h', 'B', 'Lf2_B', 'Lg2_B_1', 'Lg2_B_2', 'alpha_B_term')
+FRAME_INPUTS = ('c0', 'cx', 'cy', 'cxx', 'cxy', 'cyy')
+FRAME_OUTPUTS = ('det_Q', 'xc', 'yc', 'h_min', 'm11', 'm12', 'm22', 'i11', 'i12', 'i22')
+SEGMENT_INPUTS = ('ax', 'ay', 'bx', 'by', 'c0', 'cx', 'cy', 'cxx', 'cxy', 'cyy')
+SEGMENT_OUTPUTS = ('h0', 'h1', 'h2')
 
 
 def kernel(rho, phi, alpha, x, y, theta, v, omega, params):
@@ -160,4 +164,68 @@ def obstacle_margin(x, y, v, omega, U1, U2, T_hold, c0, cx, cy, cxx, cxy, cyy, p
         c0 + t0 + t1 - 1/8*t10 - 1/2*t13 + t3 + t4 + t5,
         H_omega*t14**2 + H_v*t16 + 8/t17,
         2*T_hold*(H_omega*U2**2 + H_v*U1**2 + 128*t16*t18**2/t17**3 + 16*(2*t16*t9 + t18*(U1 + t14*t15))/t17**2),
+    )
+
+
+def frame(c0, cx, cy, cxx, cxy, cyy, params):
+    """symbolic.frame_expressions() of the obstacle (c0 .. cyy), in FRAME_OUTPUTS order."""
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    t0 = cxx*cyy
+    t1 = cxy**2
+    t2 = 2*cx*cyy - cxy*cy
+    t3 = 4*t0 - t1
+    t4 = t3**(-1.0)
+    t5 = t2*t4
+    t6 = t4*(cx*cxy - 2*cxx*cy)
+    t7 = cy*t6
+    t8 = c0 - 1/2*cx*t5 + (1/2)*t7
+    t9 = sqrt(2)
+    t10 = 2*c0 - cx*t2*t4 + t7
+    t11 = t10**(-1.0)
+    t12 = cxx*t11
+    t13 = t10**(-2.0)
+    t14 = -sqrt(t13*t3)
+    t15 = 2*t12 + t14
+    t16 = t15*t9
+    t17 = cyy*t11
+    t18 = sqrt(-t12 - t14 - t17)
+    t19 = t18**(-1.0)
+    t20 = (1/2)*t19
+    t21 = cxy*t9/t8
+    t22 = t14 + 2*t17
+    t23 = t22*t9
+    t24 = t18/(t1*t13 - t15*t22)
+    return (
+        t0 - 1/4*t1,
+        -t5,
+        t6,
+        t8,
+        -t16*t20,
+        -1/4*t19*t21,
+        -t20*t23,
+        t23*t24,
+        -1/2*t21*t24,
+        t16*t24,
+    )
+
+
+def segment(ax, ay, bx, by, c0, cx, cy, cxx, cxy, cyy, params):
+    """symbolic.segment_expressions(): h0, h1, h2 of h along the segment a -> b."""
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    t0 = ax*cx
+    t1 = ay*cy
+    t2 = ax**2*cxx
+    t3 = ay**2*cyy
+    t4 = ax*cxy
+    t5 = ay*t4
+    t6 = t2 + t3 + t5
+    t7 = by*t4
+    t8 = bx*cxy
+    t9 = ay*t8
+    t10 = 2*ax*bx*cxx
+    t11 = 2*ay*by*cyy
+    return (
+        c0 + t0 + t1 + t6,
+        bx*cx + by*cy - t0 - t1 + t10 + t11 - 2*t2 - 2*t3 - 2*t5 + t7 + t9,
+        bx**2*cxx + by**2*cyy + by*t8 - t10 - t11 + t6 - t7 - t9,
     )
