@@ -90,7 +90,11 @@ def keep_out_frames(params: ControllerParams, kernel_params: Sequence[float]) ->
     """The frames of the obstacles that are keep-out ellipses (the others are skipped)."""
     frames = []
     for i, c in enumerate(params.obstacles):
-        out = dict(zip(_kernel.FRAME_OUTPUTS, _kernel.frame(*c, kernel_params), strict=True))
+        try:
+            values = _kernel.frame(*(float(a) for a in c), kernel_params)
+        except ZeroDivisionError:  # det Q = 0 (a parabola, a strip) or h_min = 0
+            continue
+        out = dict(zip(_kernel.FRAME_OUTPUTS, values, strict=True))
         if c[3] > 0.0 and out["det_Q"] > 0.0 and out["h_min"] < 0.0:
             frames.append(
                 Frame(

@@ -34,7 +34,7 @@ def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
 
 
 def test_shipped_scenarios_are_the_paper_examples_and_the_obstacle_demos():
-    assert list_scenarios() == ["corridor", "example1", "example2", "example2_limits"]
+    assert list_scenarios() == ["blocked", "corridor", "example1", "example2", "example2_limits"]
     corridor, limited = load_scenario("corridor"), load_scenario("example2_limits")
     assert corridor.params.n_obstacles == 3 and not corridor.params.has_limits
     assert limited.params == EXAMPLE2.replace(u1_max=50.0, u2_max=50.0)

@@ -18,7 +18,32 @@ SCENARIO_OPTIONS = {
     "stop_time": "stop_time",
     "margin_mode": "margin_mode",
     "predict_delay": "predict_delay",
+    "deadlock_mode": "deadlock_mode",
 }
+
+
+def add_deadlock_mode(p: argparse.ArgumentParser, many: bool = False) -> None:
+    """``--deadlock-mode``: one value (run, reference) or several (sweep axis)."""
+    help_text = (
+        "deadlock remedy: 0 the paper's CLF about the goal, 1 detour waypoints around "
+        "keep-out ellipses (docs/theory.md, section 7)"
+    )
+    if many:
+        p.add_argument(
+            "--deadlock-mode",
+            nargs="+",
+            type=int,
+            choices=(0, 1),
+            default=[0],
+            help=help_text + "; several values: one run each (default: 0)",
+        )
+    else:
+        p.add_argument(
+            "--deadlock-mode",
+            type=int,
+            choices=(0, 1),
+            help=help_text + " (default: the scenario's)",
+        )
 
 
 def scenario_from_args(args: argparse.Namespace):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from cosim.commands.common import (
     add_coupling_options,
+    add_deadlock_mode,
     add_fmu_dir,
     coupling_options,
     fail,
@@ -89,6 +90,7 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
         choices=MODES,
         help="controller (default: the scenario's)",
     )
+    add_deadlock_mode(p)
     p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
     p.add_argument(
         "--param",
@@ -183,6 +185,7 @@ def add_run(subparsers: argparse._SubParsersAction) -> None:
         choices=(0, 1),
         help="CBF margin: 0 off, 1 the sampled-data margin (QP only; default: the scenario's)",
     )
+    add_deadlock_mode(p)
     p.add_argument(
         "--predict-delay",
         action="store_true",

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from cosim.commands.common import (
+    add_deadlock_mode,
     add_engine_options,
     add_fmu_dir,
     fail,
@@ -29,6 +30,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         eps=args.eps or (None,),
         margin_modes=args.margin_mode,
         predict_delay=[bool(p) for p in args.predict_delay],
+        deadlock_modes=args.deadlock_mode,
         random_ics=args.random_ics,
         seed=args.seed,
         stop_time=args.stop_time,
@@ -117,6 +119,7 @@ def add_sweep(subparsers: argparse._SubParsersAction) -> None:
         default=[0],
         help="1: predict the state d Ts ahead (runs with d > 0 only; default: 0)",
     )
+    add_deadlock_mode(p, many=True)
     p.add_argument(
         "--random-ics",
         type=int,
