@@ -8,6 +8,7 @@ import sys
 
 from cosim.commands.build import add_architecture, add_build, add_codegen, add_validate
 from cosim.commands.export import add_export
+from cosim.commands.goal import add_benchmark_goal
 from cosim.commands.simulate import add_animate, add_reference, add_run, add_scenario
 from cosim.commands.studies import add_coupling_study, add_demo, add_report, add_study, add_sweep
 
@@ -36,6 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_architecture(parser.subparsers)
     add_scenario(parser.subparsers)
     add_animate(parser.subparsers)
+    add_benchmark_goal(parser.subparsers)
     return parser
 
 

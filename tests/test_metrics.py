@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cosim.experiments.metrics import SUMMARY_KEYS, first_crossing, summarize
 from fmu_controller.params import EXAMPLE1
@@ -107,3 +109,74 @@ def test_shapes_checked():
         summarize(t, np.zeros((4, 4)), np.zeros((4, 2)), np.ones(4))
     with pytest.raises(ValueError, match="expected h"):
         summarize(t, np.zeros((4, 5)), np.zeros((4, 2)), np.ones(3))
+
+
+# -- parking: final_theta, parked, t_park, reached ----------------------------------------
+def _parking_run(rho, theta, t=None):
+    t, states, u = run(rho, np.zeros(len(rho)), t=t)
+    states[:, 2] = theta
+    return t, states, u
+
+
+def test_wrap_angle_is_half_open_at_minus_pi():
+    from cosim.experiments.metrics import wrap_angle
+
+    values = wrap_angle([0.0, np.pi, -np.pi, 3 * np.pi, 2 * np.pi + 0.5, -0.5 - 4 * np.pi])
+    assert values == pytest.approx([0.0, np.pi, np.pi, np.pi, 0.5, -0.5])
+
+
+def test_parked_needs_position_and_heading():
+    from cosim.experiments.metrics import THETA_PARKED
+
+    t = np.linspace(0.0, 4.0, 5)
+    rho = np.array([1.0, 0.1, 5e-4, 5e-4, 5e-4])
+    ok = summarize(*_parking_run(rho, [1.0, 0.5, 0.3, 0.05, 2 * np.pi + 0.02], t), np.ones(5))
+    assert ok["parked"] and ok["reached"] and ok["converged"]
+    assert ok["final_theta"] == pytest.approx(0.02)
+    assert ok["t_park"] == 3.0  # the heading settles one sample after the position
+    turned = summarize(*_parking_run(rho, np.full(5, np.pi), t), np.ones(5))
+    assert turned["reached"] and not turned["parked"] and turned["t_park"] is None
+    assert turned["final_theta"] == pytest.approx(np.pi)
+    edge = summarize(*_parking_run(rho, np.full(5, -THETA_PARKED), t), np.ones(5))
+    assert edge["parked"] and edge["t_park"] == 2.0  # |theta| <= THETA_PARKED counts
+    far = summarize(*_parking_run(np.full(5, 2e-3), np.zeros(5), t), np.ones(5))
+    assert not far["reached"] and not far["parked"] and far["t_park"] is None
+    custom = summarize(*_parking_run(rho, np.full(5, 0.3), t), np.ones(5), theta_parked=0.5)
+    assert custom["parked"] and custom["t_park"] == 2.0
+
+
+def test_t_park_is_from_the_last_entry_into_the_parked_set():
+    from cosim.experiments.metrics import park_time
+
+    t = np.arange(6.0)
+    rho = np.array([5e-4, 5e-4, 0.2, 5e-4, 5e-4, 5e-4])  # parked, left, parked again
+    assert park_time(t, rho, np.zeros(6)) == 3.0
+    assert park_time(t, np.full(6, 5e-4), np.zeros(6)) == 0.0
+    assert park_time(t, np.full(6, 5e-4), np.full(6, 0.5)) is None
+    assert park_time([], [], []) is None
+
+
+@given(
+    rho=st.lists(st.floats(0.0, 2e-3), min_size=2, max_size=30),
+    theta=st.lists(st.floats(-20.0, 20.0), min_size=30, max_size=30),
+)
+@settings(max_examples=200, deadline=None)
+def test_parking_metrics_agree_with_their_definitions(rho, theta):
+    from cosim.experiments.metrics import RHO_CONVERGED, THETA_PARKED
+
+    n = len(rho)
+    theta = np.asarray(theta[:n])
+    t = np.linspace(0.0, 1.0, n)
+    s = summarize(*_parking_run(np.asarray(rho), theta, t), np.ones(n))
+    assert -np.pi < s["final_theta"] <= np.pi
+    assert np.isclose(np.cos(s["final_theta"]), np.cos(theta[-1]))
+    assert np.isclose(np.sin(s["final_theta"]), np.sin(theta[-1]), atol=1e-9)
+    assert s["reached"] == s["converged"] == (rho[-1] < RHO_CONVERGED)
+    assert s["parked"] == (s["reached"] and abs(s["final_theta"]) <= THETA_PARKED)
+    assert (s["t_park"] is not None) == s["parked"]
+    if s["parked"]:
+        wrapped = np.abs(np.angle(np.exp(1j * theta)))
+        ok = (np.asarray(rho) < RHO_CONVERGED) & (wrapped <= THETA_PARKED + 1e-12)
+        k = int(np.searchsorted(t, s["t_park"]))
+        assert ok[k:].all() and (k == 0 or not ok[k - 1])
+    json.dumps(s)

@@ -27,6 +27,12 @@ Thresholds (module constants, all overridable by keyword):
   stabilizing controller that ends more than twice as far from the goal as it started has
   failed, whatever its min h: such a run (Example 2 with limits at Ts = 100 ms, d = 1:
   rho 6.8 m -> 19 m, min h 17) is not "the safest" cell of a map.
+- ``THETA_PARKED = 0.1`` rad: a run is ``parked`` if it ends at the goal pose, rho <
+  ``RHO_CONVERGED`` and |theta| <= ``THETA_PARKED`` at the last sample (theta wrapped to
+  (-pi, pi], ``final_theta``); ``reached`` is ``converged`` (rho < ``RHO_CONVERGED`` at the
+  end, whatever the heading); ``t_park`` is the first sample time from which rho <
+  ``RHO_CONVERGED`` and |theta| <= ``THETA_PARKED`` hold at every sample to the end (a
+  sample time, not interpolated; None if the run does not end parked).
 """
 
 from __future__ import annotations
@@ -47,6 +53,7 @@ STUCK_WINDOW = 2.0
 STUCK_PROGRESS = 2e-2
 DIVERGE_FACTOR = 2.0
 DIVERGE_SPEED = 100.0
+THETA_PARKED = 0.1
 
 SUMMARY_KEYS = (
     "min_h",
@@ -64,7 +71,50 @@ SUMMARY_KEYS = (
     "final_v",
     "final_omega",
     "stop_time",
+    "final_theta",
+    "parked",
+    "t_park",
+    "reached",
 )
+
+
+def wrap_angle(angle: ArrayLike) -> np.ndarray:
+    """Angles wrapped to (-pi, pi] (pi stays pi, -pi becomes pi)."""
+    a = np.asarray(angle, dtype=float)
+    return a - 2.0 * math.pi * np.ceil((a - math.pi) / (2.0 * math.pi))
+
+
+def park_time(
+    t: ArrayLike,
+    rho: ArrayLike,
+    theta: ArrayLike,
+    *,
+    rho_converged: float = RHO_CONVERGED,
+    theta_parked: float = THETA_PARKED,
+) -> float | None:
+    """First sample time from which rho < ``rho_converged`` and |theta| <= ``theta_parked``
+    (theta wrapped to (-pi, pi]) hold at every sample to the end; None if they do not hold
+    at the last sample.
+
+    Parameters
+    ----------
+    t, rho, theta : array_like, shape (n,)
+        Increasing sample times (s), distance to the goal (m), heading (rad).
+    rho_converged, theta_parked : float
+        Thresholds (module docstring).
+
+    Returns
+    -------
+    float or None
+    """
+    t = np.asarray(t, dtype=float)
+    ok = (np.asarray(rho, dtype=float) < rho_converged) & (
+        np.abs(wrap_angle(theta)) <= theta_parked
+    )
+    if t.size == 0 or not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return float(t[0] if bad.size == 0 else t[bad[-1] + 1])
 
 
 def first_crossing(t: ArrayLike, g: ArrayLike, level: float = 0.0) -> float | None:
@@ -187,6 +237,7 @@ def summarize(
     rho_settle: float = RHO_SETTLE,
     rest_speed: float = REST_SPEED,
     rho_stuck: float = RHO_STUCK,
+    theta_parked: float = THETA_PARKED,
 ) -> dict[str, Any]:
     """Safety and convergence summary of one run.
 
@@ -204,7 +255,7 @@ def summarize(
         Needed only when ``h`` is None.
     V : array_like, shape (n,), optional
         The CLF calV at the samples, for ``stuck`` (rho alone without it).
-    rho_converged, rho_settle, rest_speed, rho_stuck : float
+    rho_converged, rho_settle, rest_speed, rho_stuck, theta_parked : float
         Thresholds, see the module docstring.
 
     Returns
@@ -215,8 +266,10 @@ def summarize(
         ``converged`` (rho < rho_converged at the last sample), ``final_rho``,
         ``t_rho_001`` (first rho < rho_settle, interpolated, or None), ``max_abs_u1``,
         ``max_abs_u2``, ``undesirable_equilibrium``, ``stuck`` (:func:`stuck`),
-        ``initial_rho``, ``final_h``, ``final_v``, ``final_omega`` and ``stop_time`` (the
-        last sample time).
+        ``initial_rho``, ``final_h``, ``final_v``, ``final_omega``, ``stop_time`` (the
+        last sample time), ``final_theta`` (wrapped to (-pi, pi]), ``parked`` (rho <
+        rho_converged and |final_theta| <= theta_parked at the end), ``t_park``
+        (:func:`park_time`) and ``reached`` (= ``converged``).
     """
     t = np.asarray(t, dtype=float)
     states = np.asarray(states, dtype=float)
@@ -240,11 +293,13 @@ def summarize(
     final_rho = float(rho[-1])
     v_end, omega_end = float(states[-1, 3]), float(states[-1, 4])
     at_rest = abs(v_end) < rest_speed and abs(omega_end) < rest_speed
+    final_theta = float(wrap_angle(states[-1, 2]))
+    converged = bool(final_rho < rho_converged)
     return {
         "min_h": float(np.min(h)),
         "violated": t_violation is not None,
         "t_violation": t_violation,
-        "converged": bool(final_rho < rho_converged),
+        "converged": converged,
         "final_rho": final_rho,
         "t_rho_001": first_crossing(t, rho, rho_settle),
         "max_abs_u1": float(np.max(np.abs(u[:, 0]))),
@@ -256,4 +311,10 @@ def summarize(
         "final_v": v_end,
         "final_omega": omega_end,
         "stop_time": float(t[-1]),
+        "final_theta": final_theta,
+        "parked": bool(converged and abs(final_theta) <= theta_parked),
+        "t_park": park_time(
+            t, rho, states[:, 2], rho_converged=rho_converged, theta_parked=theta_parked
+        ),
+        "reached": converged,
     }
