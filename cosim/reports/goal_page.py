@@ -172,7 +172,7 @@ def render(data: dict[str, Any]) -> str:
         f"{rules['max_tries']} starts). Controller `qp` with "
         + ", ".join(f"{k} = {v:g}" for k, v in rules["params"].items())
         + ". Every scenario is a file in [scenarios/](scenarios/).",
-        f"- **Control group** (0 obstacles): the same draw of starts with nothing in the way. "
+        f"- **Control group** (0 obstacles): starts drawn by the same rule, nothing in the way. "
         "A scenario needs at least one obstacle, so these have one keep-out circle of radius "
         f"{far['semi_axes'][0]:g} m centred at ({far['center'][0]:g}, {far['center'][1]:g}) m, "
         "far from every start and path."
@@ -199,11 +199,11 @@ def render(data: dict[str, Any]) -> str:
         "failed (error or time-out) counts as neither safe nor parked.",
         f"- **Intervals**: exact two-sided {level} Clopper–Pearson intervals, in brackets "
         "(percent).",
-        f"- **Reproduce**: `{info['command']}`; one scenario: `cosim reference --scenario "
-        "scenarios/FILE` (continuous) or `cosim run --scenario scenarios/FILE --ts TS "
-        "--delay-samples D --plant-steps-per-sample N` (N = Ts / 1 ms; add `--margin-mode 1 "
-        "--predict-delay` for `+margin+predict`), with `deadlock_mode = 1` in the file for "
-        "`+detour`.",
+        f"- **Reproduce**: `{info['command']}`; one run: `cosim reference --scenario "
+        f"scenarios/FILE --stop-time {info['stop_time']:g} --out OUT` (continuous) or `cosim run "
+        f"--scenario scenarios/FILE --stop-time {info['stop_time']:g} --ts TS --delay-samples D "
+        "--plant-steps-per-sample N --out OUT` (N = Ts / 1 ms; add `--margin-mode 1 "
+        "--predict-delay` for `+margin+predict`), with `--deadlock-mode 1` for `+detour`.",
         f"- **Versions**: safecosim {versions.get('safecosim') or 'unknown'}, commit "
         f"{versions.get('git_commit') or 'unknown'}; FMUs "
         f"`{info.get('fmu_versions') or 'unknown'}`.",
