@@ -37,13 +37,13 @@ from fmu_controller.generated import kernel as _kernel
 from fmu_controller.params import MAX_OBSTACLES, ControllerParams
 
 #: Normalized clearance of the segment to the goal below which the way is blocked.
-R_ENTER = 1.2
+R_ENTER = 1.4
 #: Normalized radius within which the robot is near an ellipse (a detour may start).
-R_NEAR = 1.3
+R_NEAR = 2.0
 #: Normalized clearance of the segment to the goal above which the goal is visible again.
-R_LEAVE = 1.35
+R_LEAVE = 1.6
 #: Radius (normalized) of the circle around a blocking ellipse that waypoints go around.
-R_WAYPOINT = 1.5
+R_WAYPOINT = 1.8
 #: Normalized distance at which a waypoint counts as reached.
 R_ARRIVE = 0.5
 #: Least and largest turn (rad) of the way around the circle that one waypoint covers
@@ -92,7 +92,7 @@ def keep_out_frames(params: ControllerParams, kernel_params: Sequence[float]) ->
     for i, c in enumerate(params.obstacles):
         try:
             values = _kernel.frame(*(float(a) for a in c), kernel_params)
-        except ZeroDivisionError:  # det Q = 0 (a parabola, a strip) or h_min = 0
+        except (ZeroDivisionError, ValueError):  # det Q <= 0 or h_min = 0: no ellipse
             continue
         out = dict(zip(_kernel.FRAME_OUTPUTS, values, strict=True))
         if c[3] > 0.0 and out["det_Q"] > 0.0 and out["h_min"] < 0.0:

@@ -132,8 +132,8 @@ def python_source() -> str:
     lines = [
         f'"""{HEADER_NOTE}"""',
         "# ruff: noqa",
-        "from numpy import cos, sin, log, sqrt",
-        "from numpy import abs as Abs",
+        "from math import cos, sin, log, sqrt",  # scalar calls: math, not numpy ufuncs
+        "Abs = abs",
         "from fmu_controller.special import sinc, dsinc",
         "",
         f"INPUTS = {tuple(s.name for s in S.INPUTS)!r}",

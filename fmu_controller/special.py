@@ -8,6 +8,8 @@ truncation error after the s^13 term is below 1e-17 relative there. The C twin i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 SERIES_LIMIT = 0.5
@@ -25,6 +27,8 @@ _DSINC_COEFFS = (
 
 def sinc(s):
     """sin(s)/s with sinc(0) = 1 (paper, after eq. virtual); scalar or array."""
+    if isinstance(s, float):  # the controllers' path: no array round trip
+        return 1.0 if s == 0.0 else math.sin(s) / s
     s = np.asarray(s, dtype=float)
     safe = np.where(s == 0.0, 1.0, s)
     out = np.where(s == 0.0, 1.0, np.sin(safe) / safe)
@@ -33,6 +37,13 @@ def sinc(s):
 
 def dsinc(s):
     """d sinc(s)/ds, series for |s| < 0.5; scalar or array."""
+    if isinstance(s, float):  # the controllers' path: no array round trip
+        if abs(s) < SERIES_LIMIT:
+            s2, series = s * s, 0.0
+            for c in reversed(_DSINC_COEFFS):
+                series = series * s2 + c
+            return series * s
+        return (s * math.cos(s) - math.sin(s)) / (s * s)
     s = np.asarray(s, dtype=float)
     s2 = s * s
     series = np.zeros_like(s)

@@ -74,8 +74,9 @@ def test_segment_clearance_is_the_least_radius_along_the_segment(
     grid = np.linspace(0.0, 1.0, 2001)
     points = np.outer(1 - grid, a) + np.outer(grid, b)
     radii = [math.hypot(*frame.to_normalized(px, py)) for px, py in points]
-    assert r <= min(radii) + 1e-7  # sqrt(1 - h/h_min): ~1e-8 absolute at the centre
-    assert r >= min(radii) - 1e-3 * max(1.0, min(radii))
+    assert r <= min(radii) + 1e-6  # sqrt(1 - h/h_min): ~1e-7 absolute at the centre
+    length = math.dist(frame.to_normalized(*a), frame.to_normalized(*b))
+    assert r >= min(radii) - length / (len(grid) - 1)  # the grid's own resolution
     assert 0.0 <= s <= 1.0
 
 

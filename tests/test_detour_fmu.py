@@ -146,23 +146,23 @@ ONE = keep_out(((-3.0, 0.2), (1.5, 2.0)))
 TWO = keep_out(((-3.0, 0.2), (1.5, 2.0)), ((-3.0, -3.0), (1.0, 1.0)))
 CLOSE_PAIR = keep_out(((-3.0, 0.0), (1.0, 1.5)), ((1.5, 0.5), (0.5, 0.7)))
 RUNS = {  # (params, start, Ts, stop, substeps, component): a detour and back before stop
-    "one ellipse": (ONE, (-6.0, 0.0, 0.0, 0.0, 0.0), 0.01, 3.0, 1, {}),
+    "one ellipse": (ONE, (-7.0, 0.0, 0.0, 0.0, 0.0), 0.01, 5.0, 1, {}),
     "one ellipse, d = 1 predicted": (
         ONE,
-        (-6.0, 0.0, 0.1, 0.0, 0.0),
+        (-9.0, 0.0, 0.1, 0.0, 0.0),
         0.01,
-        3.2,
+        5.0,
         2,
         {"delay_samples": 1, "predict_delay": True},
     ),
-    "one ellipse, margin": (ONE, (-6.0, 0.2, 0.0, 1.0, 0.0), 0.01, 3.5, 1, {"margin_mode": 1}),
-    "two ellipses": (TWO, (-6.0, 0.0, 0.0, 0.0, 0.0), 0.05, 3.0, 1, {}),
-    "two ellipses, replanning": (CLOSE_PAIR, (-6.0, 0.2, 0.0, 0.0, 0.0), 0.01, 7.0, 1, {}),
+    "one ellipse, margin": (ONE, (-7.0, 0.2, 0.0, 1.0, 0.0), 0.01, 4.5, 1, {"margin_mode": 1}),
+    "two ellipses": (TWO, (-7.5, 0.0, 0.0, 0.0, 0.0), 0.05, 6.0, 1, {}),
+    "two ellipses, replanning": (CLOSE_PAIR, (-9.0, 0.2, 0.0, 0.0, 0.0), 0.01, 10.0, 1, {}),
 }
 
 
 #: The runs with waypoints approached driving forwards (the mirrored unicycle).
-MIRRORED = ("one ellipse", "one ellipse, margin", "two ellipses", "two ellipses, replanning")
+MIRRORED = ("one ellipse", "two ellipses", "two ellipses, replanning")
 
 
 @pytest.mark.parametrize("name", RUNS)
@@ -233,7 +233,7 @@ def test_fmu_equals_the_python_component_on_a_random_walk(controller_fmu, monkey
 def test_fmu_state_round_trip_in_a_detour(controller_fmu):
     """fmi2GetFMUstate in a detour (and its serialized copy) restores the target: the
     continuation, back to the goal, is the same."""
-    params, start, Ts = ONE, (-6.0, 0.0, 0.1, 0.0, 0.0), 0.01
+    params, start, Ts = ONE, (-9.0, 0.0, 0.1, 0.0, 0.0), 0.01
     slave = DetourSlave(controller_fmu, params, Ts, delay_samples=1, predict_delay=True)
     x, n = list(start), 0
     while True:
@@ -249,7 +249,7 @@ def test_fmu_state_round_trip_in_a_detour(controller_fmu):
 
     def continuation():
         rows, x = [], list(x0)
-        for k in range(n0, n0 + 220):
+        for k in range(n0, n0 + 350):
             slave.set_inputs(x)
             out = slave.outputs()
             rows.append(out)

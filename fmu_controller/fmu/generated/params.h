@@ -17,10 +17,10 @@
 #define RELAXATION_MARGIN 1e-09 /* multi_qp.RELAXATION_MARGIN */
 #define ACTIVE_LIMIT_U1 512 /* multi_qp.ACTIVE_LIMIT_U1 */
 #define ACTIVE_LIMIT_U2 1024 /* multi_qp.ACTIVE_LIMIT_U2 */
-#define R_ENTER 1.2 /* detour.R_ENTER */
-#define R_NEAR 1.3 /* detour.R_NEAR */
-#define R_LEAVE 1.35 /* detour.R_LEAVE */
-#define R_WAYPOINT 1.5 /* detour.R_WAYPOINT */
+#define R_ENTER 1.4 /* detour.R_ENTER */
+#define R_NEAR 2.0 /* detour.R_NEAR */
+#define R_LEAVE 1.6 /* detour.R_LEAVE */
+#define R_WAYPOINT 1.8 /* detour.R_WAYPOINT */
 #define R_ARRIVE 0.5 /* detour.R_ARRIVE */
 #define TURN_MIN 0.39269908169872414 /* detour.TURN_MIN */
 #define TURN_MAX 0.7853981633974483 /* detour.TURN_MAX */

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{0cbca3aa-cbcd-f610-5737-4d3d07132e69}"
+#define MODEL_GUID "{6a50c3a2-cd29-4ba9-7453-8e2a71bcb05d}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5
