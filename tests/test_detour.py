@@ -76,7 +76,7 @@ def test_segment_clearance_is_the_least_radius_along_the_segment(
     radii = [math.hypot(*frame.to_normalized(px, py)) for px, py in points]
     assert r <= min(radii) + 1e-6  # sqrt(1 - h/h_min): ~1e-7 absolute at the centre
     length = math.dist(frame.to_normalized(*a), frame.to_normalized(*b))
-    assert r >= min(radii) - length / (len(grid) - 1)  # the grid's own resolution
+    assert r >= min(radii) - length / (len(grid) - 1) - 1e-9  # the grid resolution
     assert 0.0 <= s <= 1.0
 
 
@@ -217,6 +217,17 @@ def test_blocked_scenario_continuous_time_remedy_parks():
     ref = simulate_reference(load_scenario("blocked").replace(deadlock_mode=1))
     summary = ref.summary()
     assert ref.complete and not summary["violated"] and summary["final_rho"] < 1e-3
-    assert abs(ref.states[-1, 2]) < 0.01
+    assert abs(math.remainder(ref.states[-1, 2], 2 * math.pi)) < 0.01
     assert ref.solver["switches"] >= 2 and ref.diagnostics["detour"].any()
     assert not ref.diagnostics["detour"][-1]  # the last target is the goal
+
+
+def test_radii_are_ordered_as_the_theory_needs():
+    """docs/theory.md section 7.2: blocked below R_ENTER, visible again above R_LEAVE,
+    waypoints on R_WAYPOINT beyond both (the goal is visible at a corner waypoint), and
+    a waypoint placed at least TURN_MIN ahead is farther than R_ARRIVE."""
+    from fmu_controller import detour
+
+    assert 1.0 < detour.R_ENTER < detour.R_LEAVE < detour.R_WAYPOINT
+    assert detour.R_NEAR > 1.0 and 0.0 < detour.TURN_MIN <= detour.TURN_MAX < math.pi / 2
+    assert detour.R_WAYPOINT * math.tan(detour.TURN_MIN) > detour.R_ARRIVE
