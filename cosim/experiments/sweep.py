@@ -52,7 +52,7 @@ from cosim.experiments.scenarios import Scenario, load_scenario
 from fmu_controller.vocabulary import EXAMPLES, MODES
 
 #: Bump when the metrics of a run change meaning (invalidates cached runs).
-CACHE_VERSION = 3
+CACHE_VERSION = 4
 #: The co-simulation engines: the fmpy master (the reference) and the native batch master.
 ENGINES = ("fmpy", "native")
 #: Default runs per worker task: the native engine loads the FMUs once per task's process.
