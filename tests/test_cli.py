@@ -250,6 +250,12 @@ def test_demo_writes_the_report(fmus, tmp_path, capsys):
     assert set(summary["runs"]) == {
         f"{e}/{c}" for e in ("example1", "example2") for c in ("nominal", "pmn", "qp")
     }
+    # the deadlock remedy: blocked with qp and qp+detour, continuous and sampled
+    assert "## The deadlock remedy" in report and "figures/blocked_path.png" in report
+    assert "| qp+detour | continuous |" in report and "| qp | Ts = 10 ms |" in report
+    assert (out / "figures" / "blocked_path.png").exists()
+    assert (out / "runs" / "blocked" / "qp+detour" / "Ts_10ms" / "result.csv").exists()
+    assert set(summary["remedy"]) == {"blocked/qp", "blocked/qp+detour"}
 
 
 def test_param_lambda_is_accepted_lam_refused_and_summary_says_lambda(fmus, tmp_path, capsys):

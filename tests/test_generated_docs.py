@@ -75,6 +75,28 @@ def test_write_study_stores_the_data_it_renders_the_page_from(tmp_path, study_da
     assert doc.read_text(encoding="utf-8") == render_data(stored)
 
 
+def test_study_includes_the_deadlock_remedy(study_data):
+    """``blocked``: the paper's QP and ``qp+detour`` over Ts x d and in continuous time, in
+    the findings, the tables, the remedy's paragraph and the figures."""
+    from cosim.reports.study import BLOCKED_SCENARIO, study_configs
+    from cosim.reports.study_rows import STUDY_DELAYS, STUDY_TS
+
+    blocked = [c for c in study_configs() if c.scenario == BLOCKED_SCENARIO]
+    assert sorted({(c.controller, c.deadlock_mode, c.Ts) for c in blocked if c.Ts == 0}) == [
+        ("qp", 0, 0.0),
+        ("qp", 1, 0.0),
+    ]
+    assert len(blocked) == 2 * (1 + len(STUDY_TS) * len(STUDY_DELAYS))
+    text = render_data(study_data)
+    assert "### The deadlock remedy: `qp+detour`" in text
+    assert "- `qp+detour` — d = 0:" in text and "**blocked, `qp+detour`**" in text
+    for d in STUDY_DELAYS:
+        assert f"| blocked | qp+detour | {d} |" in text  # findings and cost tables
+        assert f"- **d = {d}**: `qp` parks in" in text
+    assert text.count("| blocked | qp+detour |") == 2 * len(STUDY_DELAYS) + 1  # + reference
+    assert {"safety_map_blocked.png", "min_h_vs_Ts_blocked.png"} <= set(study_data["figures"])
+
+
 def test_render_only_without_stored_data_is_refused(tmp_path, capsys):
     assert main(["study", "--render-only", "--doc", str(tmp_path / "page.md")]) == 2
     assert "page.json" in capsys.readouterr().err

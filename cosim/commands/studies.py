@@ -254,7 +254,9 @@ def add_study(subparsers: argparse._SubParsersAction) -> None:
         "--variants",
         nargs="+",
         default=[],
-        help="with --scenario: robust variants too (qp+margin, qp+predict, qp+margin+predict)",
+        help="with --scenario: the robust variants (qp+margin, qp+predict, "
+        "qp+margin+predict) and the deadlock remedy (qp+detour, with its continuous-time "
+        "reference) too",
     )
     p.add_argument("--stop-time", type=float, help="with --scenario: override the stop time (s)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress lines")

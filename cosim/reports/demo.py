@@ -1,14 +1,20 @@
-"""``cosim demo``: both paper examples, three controllers, sampled vs continuous; report.md.
+"""``cosim demo``: both paper examples, three controllers, sampled vs continuous, and the
+deadlock remedy; report.md.
 
 The demo builds the FMUs if needed, computes the continuous-time reference of every
 (example, controller) pair (``cosim.experiments.reference``, in worker processes), co-simulates the
 controller FMU against the plant FMU at a few sample periods (plant observed every
-``DEMO_STEP`` = 1 ms, i.e. between samples), and writes into the output directory::
+``DEMO_STEP`` = 1 ms, i.e. between samples), does the same for the paper's QP and the
+deadlock remedy (``qp+detour``, docs/theory.md section 7) in the ``blocked`` scenario,
+and writes into the output directory::
 
     report.md                       the page a newcomer reads
     summary.json                    every summary (reference and co-simulation)
     figures/<example>_<controller>_{path,polar,h,u,states,qp}.png
+    figures/blocked_path.png        both variants' paths, the remedy's waypoints marked
+    figures/blocked_<variant>_{path,polar,h,u,states,qp}.png
     runs/<example>/<controller>/Ts_<ms>ms/{result.csv,summary.json}
+    runs/blocked/<variant>/Ts_<ms>ms/{result.csv,summary.json}
 """
 
 from __future__ import annotations
@@ -20,11 +26,18 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+
 from cosim.engine.results import atomic_writer, write_json
+from cosim.experiments.metrics import RHO_CONVERGED, STUCK_WINDOW, THETA_PARKED
 from cosim.experiments.run import RunResult, file_sha256, provenance, run_scenario
 from cosim.experiments.scenarios import Scenario, load_scenario
 from cosim.experiments.sweep import close_pool, ignore_interrupt
 from cosim.fmus import default_fmus
+from cosim.reports.plots import DPI, bounded_unsafe_boxes, color
 from cosim.reports.run_files import save_figures_atomically, write_run
 from fmu_controller.vocabulary import EXAMPLES
 from fmu_controller.vocabulary import MODES as CONTROLLERS
@@ -33,6 +46,10 @@ from fmu_controller.vocabulary import MODES as CONTROLLERS
 DEMO_PERIODS = (0.001, 0.01, 0.02)
 #: Plant communication step of the demo runs (s): every Ts is a multiple of it.
 DEMO_STEP = 0.001
+#: The deadlock remedy (docs/theory.md, section 7): its scenario and the two variants
+#: compared there, by their deadlock_mode.
+REMEDY_SCENARIO = "blocked"
+REMEDY_VARIANTS = {"qp": 0, "qp+detour": 1}
 TABLE_KEYS = (
     "min_h",
     "t_violation",
@@ -57,22 +74,69 @@ def _reference_summary(scenario: Scenario) -> tuple[dict[str, Any], Any]:
     return summary, Trace.of(ref, "continuous")
 
 
+def _waypoints(detour: Any, target_x: Any, target_y: Any) -> list[list[float]]:
+    """The detour waypoints a run steered to, in order: the targets while ``detour``."""
+    on = np.asarray(detour, dtype=float) > 0.5
+    xy = np.column_stack([np.asarray(target_x, float), np.asarray(target_y, float)])[on]
+    points: list[list[float]] = []
+    for p in xy:
+        if np.all(np.isfinite(p)) and (not points or np.hypot(*(p - points[-1])) > 1e-9):
+            points.append([float(p[0]), float(p[1])])
+    return points
+
+
+def _remedy_reference(scenario: Scenario) -> tuple[dict[str, Any], Any, list[list[float]]]:
+    """Worker: the reference run of a ``blocked`` variant (summary, arrays, waypoints)."""
+    from cosim.experiments.reference import SimulationError, simulate_reference
+    from cosim.reports.plots import Trace
+
+    try:
+        ref = simulate_reference(scenario)
+    except SimulationError as exc:
+        return {"error": str(exc), "complete": False}, None, []
+    summary = ref.summary() | {"complete": True, "wall_time_s": ref.solver.get("wall_time")}
+    d = ref.diagnostics
+    points = _waypoints(d["detour"], d["target_x"], d["target_y"]) if "detour" in d else []
+    return summary, Trace.of(ref, "continuous"), points
+
+
+def cosim_waypoints(run: RunResult) -> list[list[float]]:
+    """The waypoints of a co-simulation (the controller outputs ``detour``, ``target_*``)."""
+    names = [f"controller.{k}" for k in ("detour", "target_x", "target_y")]
+    if not all(n in run.cosim.names for n in names):
+        return []
+    return _waypoints(*(run.cosim[n] for n in names))
+
+
 def base_scenario(name: str, controller: str, stop_time: float | None = None) -> Scenario:
     """A shipped scenario with another controller (and stop time)."""
     base = load_scenario(name).replace(controller=controller)
     return base if stop_time is None else base.replace(stop_time=stop_time)
 
 
-def demo_scenario(
-    name: str, controller: str, Ts: float, stop_time: float | None = None
-) -> Scenario:
-    """The scenario of one demo run: plant step DEMO_STEP, no delay, no latency."""
-    return base_scenario(name, controller, stop_time).replace(
+def remedy_scenario(variant: str, stop_time: float | None = None) -> Scenario:
+    """``blocked`` with the QP and the deadlock_mode of a variant (``REMEDY_VARIANTS``)."""
+    return base_scenario(REMEDY_SCENARIO, "qp", stop_time).replace(
+        deadlock_mode=REMEDY_VARIANTS[variant]
+    )
+
+
+def sampled(base: Scenario, Ts: float) -> Scenario:
+    """A demo co-simulation of ``base``: sample period Ts, plant step DEMO_STEP, no delay,
+    no latency."""
+    return base.replace(
         Ts=Ts,
         plant_steps_per_sample=max(1, round(Ts / DEMO_STEP)),
         delay_samples=0,
         latency_steps=0,
     )
+
+
+def demo_scenario(
+    name: str, controller: str, Ts: float, stop_time: float | None = None
+) -> Scenario:
+    """The scenario of one demo run: plant step DEMO_STEP, no delay, no latency."""
+    return sampled(base_scenario(name, controller, stop_time), Ts)
 
 
 def run_demo(
@@ -104,10 +168,15 @@ def run_demo(
     fmus = default_fmus(fmu_dir)
     log(f"FMUs: {', '.join(str(p) for p in fmus.values())}")
     pairs = [(e, c) for e in EXAMPLES for c in CONTROLLERS]
-    workers = jobs or min(len(pairs), os.cpu_count() or 1)
+    workers = jobs or min(len(pairs) + len(REMEDY_VARIANTS), os.cpu_count() or 1)
     pool = ProcessPoolExecutor(max_workers=workers, initializer=ignore_interrupt)
     interrupted = False
     try:
+        # the stuck QP of ``blocked`` is the slowest reference: submitted first
+        remedy_futures = {
+            v: pool.submit(_remedy_reference, remedy_scenario(v, stop_time))
+            for v in REMEDY_VARIANTS
+        }
         futures: dict[tuple[str, str], Future] = {
             (e, c): pool.submit(_reference_summary, base_scenario(e, c, stop_time))
             for e, c in pairs
@@ -123,24 +192,45 @@ def run_demo(
                 write_run(out / "runs" / e / c / f"Ts_{Ts * 1e3:g}ms", run, figures=False)
                 runs[(e, c)].append(run)
                 log(f"co-simulation {e} {run.label}: {run.summary['wall_time_s']:.2f} s")
+        remedy_runs: dict[str, list[RunResult]] = {}
+        for v in REMEDY_VARIANTS:
+            remedy_runs[v] = []
+            for Ts in periods:
+                run = run_scenario(
+                    sampled(remedy_scenario(v, stop_time), Ts),
+                    controller_fmu=fmus["controller"],
+                    plant_fmu=fmus["plant"],
+                )
+                write_run(
+                    out / "runs" / REMEDY_SCENARIO / v / f"Ts_{Ts * 1e3:g}ms", run, figures=False
+                )
+                remedy_runs[v].append(run)
+                log(
+                    f"co-simulation {REMEDY_SCENARIO} {v}, Ts = {Ts * 1e3:g} ms: "
+                    f"{run.summary['wall_time_s']:.2f} s"
+                )
         references = {key: f.result() for key, f in futures.items()}
+        # the examples' figures while the slow reference of ``blocked`` may still run
+        figures: dict[tuple[str, str], dict[str, Path]] = {}
+        for e, c in pairs:
+            ref_summary, trace = references[(e, c)]
+            traces = ([trace] if trace is not None else []) + runs[(e, c)]
+            figures[(e, c)] = save_figures_atomically(
+                traces,
+                runs[(e, c)][0].scenario,
+                out / "figures",
+                prefix=f"{e}_{c}_",
+                title=f"{e}, {c}: continuous vs sampled",
+            )
+        remedy_refs = {v: f.result() for v, f in remedy_futures.items()}
     except BaseException:  # Ctrl-C above all: do not wait for the reference runs
         interrupted = True
         raise
     finally:
         close_pool(pool, interrupted)
     log(f"references done after {time.perf_counter() - start:.1f} s")
-    figures: dict[tuple[str, str], dict[str, Path]] = {}
-    for e, c in pairs:
-        ref_summary, trace = references[(e, c)]
-        traces = ([trace] if trace is not None else []) + runs[(e, c)]
-        figures[(e, c)] = save_figures_atomically(
-            traces,
-            runs[(e, c)][0].scenario,
-            out / "figures",
-            prefix=f"{e}_{c}_",
-            title=f"{e}, {c}: continuous vs sampled",
-        )
+    remedy = Remedy(remedy_refs, remedy_runs)
+    remedy.figures = remedy_figures(remedy, out / "figures")
     wall = time.perf_counter() - start
     summaries = {
         f"{e}/{c}": {
@@ -149,13 +239,130 @@ def run_demo(
         }
         for e, c in pairs
     }
-    write_json(out / "summary.json", {"wall_time_s": wall, "runs": summaries})
+    write_json(
+        out / "summary.json",
+        {"wall_time_s": wall, "runs": summaries, "remedy": remedy.summaries()},
+    )
     path = out / "report.md"
-    text = render_report(references, runs, figures, out, periods, wall, fmus)
+    text = render_report(references, runs, figures, out, periods, wall, fmus, remedy=remedy)
     with atomic_writer(path) as f:
         f.write(text)
     log(f"demo finished in {time.perf_counter() - start:.1f} s -> {path}")
     return path
+
+
+# -- the deadlock remedy ----------------------------------------------------------------------
+class Remedy:
+    """The ``blocked`` runs: per variant the reference (summary, trace, waypoints), the
+    co-simulations, and (once drawn) the figures."""
+
+    def __init__(
+        self,
+        references: dict[str, tuple[dict[str, Any], Any, list[list[float]]]],
+        runs: dict[str, list[RunResult]],
+    ) -> None:
+        self.references = references
+        self.runs = runs
+        self.figures: dict[str, Any] = {}
+
+    def rows(self, variant: str) -> list[tuple[str, dict[str, Any], list[list[float]]]]:
+        """(run label, summary, waypoints): the reference, then every co-simulation."""
+        summary, _, points = self.references[variant]
+        out = [("continuous", summary, points)]
+        for r in self.runs[variant]:
+            out.append((f"Ts = {r.scenario.Ts * 1e3:g} ms", r.summary, cosim_waypoints(r)))
+        return out
+
+    def summaries(self) -> dict[str, Any]:
+        """For summary.json: per variant the reference and the co-simulations."""
+        return {
+            f"{REMEDY_SCENARIO}/{v}": {
+                "reference": self.references[v][0] | {"waypoints": self.references[v][2]},
+                "cosim": {
+                    f"Ts={r.scenario.Ts:g}": r.summary | {"waypoints": cosim_waypoints(r)}
+                    for r in self.runs[v]
+                },
+            }
+            for v in REMEDY_VARIANTS
+        }
+
+
+def remedy_path_figure(remedy: Remedy) -> Figure:
+    """The paths of ``blocked``, one panel per variant (the continuous reference and every
+    co-simulation), the keep-out ellipse shaded, the remedy's waypoints marked (+)."""
+    fig = Figure(figsize=(11.0, 5.6), layout="constrained")
+    axes = fig.subplots(1, len(REMEDY_VARIANTS), sharex=True, sharey=True, squeeze=False)[0]
+    scenario = next(iter(remedy.runs.values()))[0].scenario
+    params = scenario.params
+    paths: dict[str, list[tuple[str, np.ndarray, list[list[float]]]]] = {}
+    for v in REMEDY_VARIANTS:
+        _, trace, points = remedy.references[v]
+        paths[v] = [("continuous", np.asarray(trace.states), points)] if trace is not None else []
+        paths[v] += [
+            (f"Ts = {r.scenario.Ts * 1e3:g} ms", np.asarray(r.states), cosim_waypoints(r))
+            for r in remedy.runs[v]
+        ]
+    corners = [st[:, :2] for v in paths for _, st, _ in paths[v]]
+    corners += [np.zeros((1, 2))] + [np.array(box) for box in bounded_unsafe_boxes(params)]
+    corners += [np.array(pts) for v in paths for _, _, pts in paths[v] if pts]
+    xy = np.concatenate(corners)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = 0.08 * (hi - lo) + 0.2
+    lo, hi = lo - pad, hi + pad
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 400), np.linspace(lo[1], hi[1], 400))
+    hg = params.h(gx, gy)
+    legend: dict[str, Any] = {"h <= 0": Patch(facecolor="0.8", edgecolor="k", label="h <= 0")}
+    for ax, v in zip(axes, REMEDY_VARIANTS, strict=True):
+        ax.contourf(gx, gy, hg, levels=[hg.min() - 1.0, 0.0], colors=["0.8"])
+        ax.contour(gx, gy, hg, levels=[0.0], colors=["k"], linewidths=1.2)
+        for i, (label, st, pts) in enumerate(paths[v]):
+            (line,) = ax.plot(st[:, 0], st[:, 1], lw=1.3, color=color(i), label=label)
+            legend.setdefault(label, line)
+            ax.plot(*st[-1, :2], "s", color=color(i), ms=5, mfc="none")
+            if pts:
+                p = np.array(pts)
+                ax.plot(p[:, 0], p[:, 1], "P", color=color(i), ms=9, mec="k", mew=0.6)
+        ax.plot(*paths[v][0][1][0, :2], "ko", ms=5)
+        ax.plot(0.0, 0.0, "k*", ms=10)
+        if any(pts for _, _, pts in paths[v]):
+            legend["waypoint"] = Line2D(
+                [], [], color="0.5", marker="P", mec="k", ls="none", label="detour waypoint"
+            )
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(v)
+    handles = list(legend.values()) + [
+        Line2D([], [], color="k", marker="o", ls="none", label="start"),
+        Line2D([], [], color="k", marker="s", mfc="none", ls="none", label="end"),
+        Line2D([], [], color="k", marker="*", ms=10, ls="none", label="goal"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize="small")
+    fig.suptitle(f"{scenario.name}: the paper's QP and the deadlock remedy")
+    return fig
+
+
+def remedy_figures(remedy: Remedy, out: Path) -> dict[str, Any]:
+    """``blocked_path.png`` and the figure set of each variant; name -> path (per variant:
+    name -> dict of paths)."""
+    figs: dict[str, Any] = {}
+    for v in REMEDY_VARIANTS:
+        ref = remedy.references[v][1]
+        figs[v] = save_figures_atomically(
+            ([ref] if ref is not None else []) + remedy.runs[v],
+            remedy.runs[v][0].scenario,
+            out,
+            prefix=f"{REMEDY_SCENARIO}_{v.replace('+', '_')}_",
+            title=f"{REMEDY_SCENARIO}, {v}: continuous vs sampled",
+        )
+    fig = remedy_path_figure(remedy)
+    path = out / f"{REMEDY_SCENARIO}_path.png"
+    with atomic_writer(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=DPI)
+    figs["path"] = path
+    return figs
 
 
 # -- the report -------------------------------------------------------------------------------
@@ -247,6 +454,52 @@ def observations(
     return notes
 
 
+def remedy_table(remedy: Remedy) -> str:
+    """The markdown table of the ``blocked`` runs: safety, parking, progress, waypoints."""
+    lines = [
+        f"| variant | run | min h | converged (rho < {RHO_CONVERGED:g} m) | parked (and theta ≈ 0) "
+        "| final rho (m) | stuck | rho < 0.01 at (s) | waypoints |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for v in REMEDY_VARIANTS:
+        for label, s, points in remedy.rows(v):
+            if s.get("min_h") is None:
+                lines.append(f"| {v} | {label} | failed: {s.get('error')} |" + " |" * 6)
+                continue
+            safe = "**violated**" if s.get("violated") else "safe"
+            cells = [v, label, f"{_fmt(s.get('min_h'), 'min_h')} ({safe})"]
+            cells += [_fmt(s.get(k), k) for k in ("converged", "parked", "final_rho", "stuck")]
+            cells += [_fmt(s.get("t_rho_001"), "t_rho_001"), str(len(points))]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _outcome(s: dict[str, Any], points: list[list[float]]) -> str:
+    """How one ``blocked`` run ends, in words, from its summary."""
+    if s.get("min_h") is None:
+        return f"fails ({s.get('error')})"
+    if s.get("converged"):
+        end = f"reaches the goal (rho < 0.01 m at {_fmt(s.get('t_rho_001'), 't_')} s)"
+    else:
+        end = f"ends at rho = {_fmt(s.get('final_rho'))} m" + (", stuck" if s.get("stuck") else "")
+    via = f" via {len(points)} waypoint{'s' if len(points) != 1 else ''}" if points else ""
+    safe = "leaving the safe set" if s.get("violated") else "safe"
+    return f"{end}{via}, min h = {_fmt(s.get('min_h'), 'min_h')} ({safe})"
+
+
+def remedy_notes(remedy: Remedy) -> list[str]:
+    """Sentences on the ``blocked`` runs, computed from their summaries."""
+    notes = []
+    for label in [row[0] for row in remedy.rows("qp+detour")]:
+        parts = []
+        for v in REMEDY_VARIANTS:
+            found = [(s, pts) for lab, s, pts in remedy.rows(v) if lab == label]
+            if found:
+                parts.append(f"`{v}` {_outcome(*found[0])}")
+        notes.append(f"**{label}:** " + "; ".join(parts) + ".")
+    return notes
+
+
 def _figure_block(example: str, controller: str, paths: dict[str, Path], base: Path) -> str:
     rel = {k: os.path.relpath(p, base) for k, p in paths.items()}
     return (
@@ -265,12 +518,15 @@ def render_report(
     periods: Sequence[float],
     wall: float,
     fmus: dict[str, Path] | None = None,
+    remedy: Remedy | None = None,
 ) -> str:
-    """The text of report.md; ``fmus`` (name: path) are listed with their SHA-256."""
+    """The text of report.md; ``fmus`` (name: path) are listed with their SHA-256;
+    ``remedy``: the section on the deadlock remedy (``blocked``)."""
     ms = ", ".join(f"{Ts * 1e3:g} ms" for Ts in periods)
     e1, e2 = (runs[(e, CONTROLLERS[0])][0].scenario for e in EXAMPLES)
     blocks = "\n".join(_figure_block(e, c, figures[(e, c)], out) for (e, c) in figures)
     notes = "\n".join(f"- {n}" for n in observations(references, runs))
+    remedy_section = _remedy_section(remedy, out) if remedy is not None else ""
     prov = provenance()
     digests = "".join(
         f"\n- `{Path(p).name}`: SHA-256 `{file_sha256(p) or 'unknown'}`"
@@ -340,7 +596,7 @@ held input can carry the robot towards (and in Example 2 across) the boundary. T
 plots show the sampled QP chattering where the continuous one is smooth.
 
 {blocks}
-## Reproduce, and go further
+{remedy_section}## Reproduce, and go further
 
 - This page: `cosim demo` (writes `out/`); one run: `cosim run --scenario example2
   --controller qp --ts 0.02 --plant-steps-per-sample 20 --out out/qp20`.
@@ -349,4 +605,49 @@ plots show the sampled QP chattering where the continuous one is smooth.
 - Delay and latency: `--delay-samples N` (controller computation delay, whole samples)
   and `--latency-steps N` (transport latency, communication steps); see
   `docs/usage.md` for the timing semantics.
+- The deadlock remedy: `cosim run --scenario blocked --deadlock-mode 1`; over Ts and d in
+  `docs/sample-rate-study.md` (variant `qp+detour`).
+"""
+
+
+def _remedy_section(remedy: Remedy, out: Path) -> str:
+    """The report's section on the deadlock remedy (``blocked``: qp and qp+detour)."""
+    figs = remedy.figures
+    path = os.path.relpath(figs["path"], out) if "path" in figs else None
+    more = "; ".join(
+        f"`{v}`: [h(t)]({os.path.relpath(figs[v]['h'], out)}), "
+        f"[polar coordinates]({os.path.relpath(figs[v]['polar'], out)}), "
+        f"[inputs u(t)]({os.path.relpath(figs[v]['u'], out)})"
+        for v in REMEDY_VARIANTS
+        if v in figs
+    )
+    scenario = next(iter(remedy.runs.values()))[0].scenario
+    notes = "\n".join(f"- {n}" for n in remedy_notes(remedy))
+    figure = f"![paths of both variants]({path})\n\n" if path else ""
+    return f"""## The deadlock remedy: an obstacle across the way
+
+The paper's examples have no obstacle between the robot and the goal. In `blocked`
+(`cosim/scenarios/blocked.toml`, {scenario.stop_time:g} s) one keep-out ellipse lies
+across the way, and the paper's QP, which puts safety before stability, is held in
+front of it: the CBF constraint forbids the motion the Lyapunov constraint asks for, the
+relaxation absorbs the latter, and the robot creeps to the ellipse and stays there (an
+undesirable equilibrium, `docs/theory.md` §7). The remedy, `deadlock_mode = 1`
+(`qp+detour`), steers the same QP to a detour waypoint beside the ellipse while the way
+to the goal is blocked, and to the goal again once it is clear (with hysteresis); the
+barrier constraint is untouched. Continuous-time reference and co-simulations of the
+controller FMU, as above:
+
+{notes}
+
+{remedy_table(remedy)}
+
+**converged** is rho < {RHO_CONVERGED:g} m at the end, **parked** also a final heading
+within {THETA_PARKED:g} rad of the goal's; **stuck** is no progress over the last
+{STUCK_WINDOW:g} s away from the goal (`cosim.experiments.metrics`); **waypoints**
+counts the detour targets the controller steered to (the FMU's outputs `detour`,
+`target_x`, `target_y`; the reference's diagnostics of the same names). In the figure
+the waypoints are the + marks, in each run's colour.
+
+{figure}More: {more}.
+
 """

@@ -49,7 +49,7 @@ from cosim.reports.study_rows import (  # noqa: E402
     variant,
     variants,
 )
-from cosim.reports.study_text import render_data, render_sweep  # noqa: E402
+from cosim.reports.study_text import render_data, render_sweep, scenario_order  # noqa: E402
 from fmu_controller.vocabulary import MODES, variant_name  # noqa: E402
 
 DPI = 100
@@ -322,16 +322,17 @@ def min_h_figure(
     return fig
 
 
-def write_figures(out_dir, rows, references=None) -> list[Path]:
-    """Every figure of a sweep, per scenario (file names from its slugged ``name``) and
-    (latency, eps) group: safety and convergence maps, min h versus Ts, and the fraction
-    safe of the random initial states if any. ``references`` (min h by scenario and
-    variant) defaults to that of the rows' continuous-time references (Ts = 0)."""
+def write_figures(out_dir, rows, references=None, order=None) -> list[Path]:
+    """Every figure of a sweep, per scenario (file names from its slugged ``name``; in the
+    order of the scenario keys ``order``, default sorted) and (latency, eps) group: safety
+    and convergence maps, min h versus Ts, and the fraction safe of the random initial
+    states if any. ``references`` (min h by scenario and variant) defaults to that of the
+    rows' continuous-time references (Ts = 0)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     refs = reference_min_h(rows) if references is None else references
     paths = []
-    for scenario in sorted({r["scenario"] for r in rows}):
+    for scenario in order if order is not None else sorted({r["scenario"] for r in rows}):
         name = slug(scenario_name(scenario))
         for group in groups(rows, scenario):
             tail = f"{name}{group_suffix(group)}.png"
@@ -357,12 +358,16 @@ def write_figures(out_dir, rows, references=None) -> list[Path]:
 
 #: Example 2 with input limits (docs/theory.md, section 6): the QP over the same grid.
 LIMITS_SCENARIO = "example2_limits"
+#: One keep-out ellipse across the way (docs/theory.md, section 7): the paper's QP and the
+#: deadlock remedy (``qp+detour``) over the same grid.
+BLOCKED_SCENARIO = "blocked"
 
 
 def study_configs():
     """The default study: the paper's three controllers over Ts x d, the robust QP
-    variants, the QP of Example 2 with input limits, and the continuous-time references
-    (Ts = 0); most expensive first."""
+    variants, the QP of Example 2 with input limits, the QP with and without the deadlock
+    remedy in the ``blocked`` scenario, and the continuous-time references (Ts = 0); most
+    expensive first."""
     from cosim.experiments.sweep import RunConfig, SweepGrid
 
     base = SweepGrid(Ts=STUDY_TS, delay_samples=STUDY_DELAYS)
@@ -379,9 +384,21 @@ def study_configs():
     limits = SweepGrid(
         scenarios=[LIMITS_SCENARIO], controllers=["qp"], Ts=STUDY_TS, delay_samples=STUDY_DELAYS
     )
-    refs = [RunConfig(sc, ctl, 0.0) for sc in base.scenarios for ctl in base.controllers]
+    blocked = SweepGrid(
+        scenarios=[BLOCKED_SCENARIO],
+        controllers=["qp"],
+        Ts=STUDY_TS,
+        delay_samples=STUDY_DELAYS,
+        deadlock_modes=[0, 1],
+    )
+    # the stuck QP is the slowest reference of all (the integrator creeps): first, and the
+    # remedy's reference in the next batch of runs
+    refs = [RunConfig(BLOCKED_SCENARIO, "qp", 0.0)]
+    refs += [RunConfig(sc, ctl, 0.0) for sc in base.scenarios for ctl in base.controllers]
     refs.append(RunConfig(LIMITS_SCENARIO, "qp", 0.0))
-    configs = base.configs() + margin.configs() + predict.configs() + limits.configs()
+    refs.append(RunConfig(BLOCKED_SCENARIO, "qp", 0.0, deadlock_mode=1))
+    grids = (base, margin, predict, limits, blocked)
+    configs = [c for g in grids for c in g.configs()]
     return refs + sorted(configs, key=lambda c: c.Ts)
 
 
@@ -444,7 +461,7 @@ def write_study(
         The page.
     """
     doc = Path(doc)
-    figs = write_figures(figure_dir, rows)
+    figs = write_figures(figure_dir, rows, order=scenario_order(r["scenario"] for r in rows))
     figures = {p.name: os.path.relpath(p, doc.parent) for p in figs}
     write_json(study_data_path(doc), {"info": info, "figures": figures, "rows": list(rows)})
     return write_study_page(doc)

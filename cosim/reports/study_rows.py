@@ -141,14 +141,19 @@ def largest_converging_ts(rows: Sequence[Row], scenario: str, ctl: str, delay: i
     return best
 
 
-def findings_table(rows: Sequence[Row], labels: Mapping[str, str] | None = None) -> str:
+def findings_table(
+    rows: Sequence[Row],
+    labels: Mapping[str, str] | None = None,
+    order: Sequence[str] | None = None,
+) -> str:
     """Markdown: per scenario, controller and delay, the safety and convergence limits;
-    ``labels``: how to name a scenario key (default: the key)."""
+    ``labels``: how to name a scenario key (default: the key); ``order``: the scenario
+    keys in the table's order (default: sorted)."""
     lines = [
         "| example | controller | d | largest safe Ts | first unsafe Ts | largest Ts that parks |",
         "|---|---|---|---|---|---|",
     ]
-    for scenario in sorted({r["scenario"] for r in rows}):
+    for scenario in order if order is not None else sorted({r["scenario"] for r in rows}):
         for ctl in variants(rows, scenario):
             delays = sorted(
                 {

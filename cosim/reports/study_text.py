@@ -28,6 +28,7 @@ from cosim.reports.study_rows import (
     reference,
     runs_table,
     series,
+    variant,
 )
 from fmu_controller.vocabulary import EXAMPLES as PAPER
 from fmu_controller.vocabulary import MODES
@@ -43,7 +44,18 @@ EXAMPLES = {
     "example2": "Example 2 (parking around the obstacle x > 1 + 8y², h = 1 − x + 8y²)",
     "example2_limits": "Example 2 with the input limits |u1| ≤ 50 m/s², |u2| ≤ 50 rad/s² "
     "(`cosim/scenarios/example2_limits.toml`, `docs/theory.md` §6)",
+    "blocked": "One keep-out ellipse across the way to the goal, the paper's QP and the "
+    "deadlock remedy `qp+detour` (`cosim/scenarios/blocked.toml`, `docs/theory.md` §7)",
 }
+#: The scenario of the deadlock remedy (``qp`` against ``qp+detour``).
+BLOCKED = "blocked"
+REMEDY = "qp+detour"
+
+
+def scenario_order(keys) -> list[str]:
+    """Scenario keys in the page's order: those of ``EXAMPLES`` first, then the others."""
+    present = set(keys)
+    return [k for k in EXAMPLES if k in present] + sorted(present - set(EXAMPLES))
 
 
 NONE = "none of the grid"  # a limit no Ts of the grid reaches
@@ -123,7 +135,7 @@ def _cost_table(rows) -> str:
         "median time to ρ < 0.01 | median max\\|u1\\| |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for scenario in sorted({r["scenario"] for r in rows}):
+    for scenario in scenario_order(r["scenario"] for r in rows):
         for ctl in (v for v in VARIANTS[2:] if series(rows, scenario, v)):
             for d in STUDY_DELAYS:
                 sel = series(rows, scenario, ctl, d)
@@ -142,21 +154,125 @@ def _cost_table(rows) -> str:
     return "\n".join(lines)
 
 
-def _reference_table(rows) -> str:
+def _yes(flag: Any) -> str:
+    return "yes" if flag else "no"
+
+
+def _reference_table(rows, labels: Mapping[str, str] | None = None) -> str:
+    """The continuous-time references (Ts = 0), by scenario (page order) and variant;
+    ``labels``: how to name a scenario key (default: the key)."""
     lines = [
-        "| example | controller | min h | violated | parks | t(ρ < 0.01) |",
-        "|---|---|---|---|---|---|",
+        "| example | variant | min h | violated | parks | t(ρ < 0.01) | final ρ | stuck |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    refs = [r for r in rows if r["Ts"] == 0.0]
+    rank = {k: i for i, k in enumerate(scenario_order(r["scenario"] for r in refs))}
+    known = {v: i for i, v in enumerate(VARIANTS)}
     for r in sorted(
-        (r for r in rows if r["Ts"] == 0.0), key=lambda r: (r["scenario"], r["controller"])
+        refs, key=lambda r: (rank[r["scenario"]], known.get(variant(r), len(known)), variant(r))
     ):
         t = "—" if r["t_rho_001"] is None else f"{r['t_rho_001']:.2f} s"
         lines.append(
-            f"| {r['scenario']} | {r['controller']} | {num(r['min_h']):.3g} | "
-            f"{'yes' if r['violated'] else 'no'} | {'yes' if r['converged'] else 'no'} "
-            f"| {t} |"
+            f"| {(labels or {}).get(r['scenario'], r['scenario'])} | {variant(r)} "
+            f"| {num(r['min_h']):.3g} | {_yes(r['violated'])} "
+            f"| {_yes(r['converged'])} | {t} | {_rho(r.get('final_rho'))} "
+            f"| {_yes(r.get('stuck'))} |"
         )
     return "\n".join(lines)
+
+
+def _rho(value: Any) -> str:
+    """A distance ρ (m) for the page: 3 significant digits, scientific below 0.01."""
+    if value is None or not math.isfinite(num(value)):
+        return "—"
+    v = num(value)
+    return f"{v:.1e} m" if abs(v) < 0.01 else f"{v:.3g} m"
+
+
+def _parks_up_to(rows, scenario: str, ctl: str, d: int) -> str:
+    conv = largest_converging_ts(rows, scenario, ctl, d)
+    return f"parks at every Ts up to {ms(conv)}" if conv else "parks at no Ts of the grid"
+
+
+def _remedy(rows) -> list[str]:
+    """The paragraph on the deadlock remedy: ``qp`` against ``qp+detour`` in ``blocked``,
+    in continuous time and per delay, every number from the rows."""
+    if not (series(rows, BLOCKED, "qp") and series(rows, BLOCKED, REMEDY)):
+        return []
+
+    def ref_text(ctl: str) -> str:
+        ref = reference(rows, BLOCKED, ctl)
+        if ref is None:
+            return f"`{ctl}`: no reference"
+        state = (
+            f"parks (ρ < 0.01 at {ref['t_rho_001']:.2f} s)"
+            if ref["converged"] and ref["t_rho_001"] is not None
+            else "parks"
+            if ref["converged"]
+            else f"ends at ρ = {_rho(ref.get('final_rho'))}"
+            + (", stuck" if ref.get("stuck") else "")
+        )
+        safety = "violated" if ref["violated"] else "safe"
+        return f"`{ctl}` {state}, min h {num(ref['min_h']):.3g} ({safety})"
+
+    per_delay = []  # "**d = 0**: ..." per delay
+    shorter = False
+    for d in STUDY_DELAYS:
+        qp, det = series(rows, BLOCKED, "qp", d), series(rows, BLOCKED, REMEDY, d)
+        if not (qp and det):
+            continue
+
+        def counts(sel, ctl):
+            parked = [r for r in sel if r["converged"]]
+            safe = sum(not r["violated"] for r in parked)
+            stuck = sum(bool(r.get("stuck")) for r in sel)
+            note = f" ({safe} of them safe)" if parked else ""
+            return (
+                f"`{ctl}` parks in {len(parked)}/{len(sel)} runs{note}, stuck in {stuck}/{len(sel)}"
+            )
+
+        a, _ = largest_safe_ts(rows, BLOCKED, "qp", d)
+        b, _ = largest_safe_ts(rows, BLOCKED, REMEDY, d)
+        shorter = shorter or (b or 0) < (a or 0)
+        safety = (
+            f"safe up to {ms(a, NONE)} with both"
+            if a == b
+            else f"safe up to {ms(a, NONE)} with `qp`, {ms(b, NONE)} with `{REMEDY}`"
+        )
+        per_delay.append(
+            f"**d = {d}**: {counts(qp, 'qp')}; {counts(det, REMEDY)}, and "
+            f"{_parks_up_to(rows, BLOCKED, REMEDY, d)}; {safety}"
+        )
+    why = (
+        " Where the remedy is safe up to a shorter Ts than `qp`, it is moving past the "
+        "ellipse where the paper's QP has come to rest in front of it, and the "
+        "inter-sample drift of F2 (§5) grows with the speed."
+        if shorter
+        else ""
+    )
+    return [
+        "### The deadlock remedy: `qp+detour`",
+        "",
+        "In `blocked` one keep-out ellipse lies across the way from the start to the goal. "
+        "The paper's QP puts safety before stability: where the CLF row asks the robot to "
+        "move into the ellipse the CBF row forbids it, the relaxation absorbs the CLF row, "
+        "and the robot creeps to the boundary and stays there (an undesirable equilibrium "
+        "of the CLF–CBF QP, `docs/theory.md` §7.1). The remedy (`deadlock_mode = 1`, "
+        "§7.2) takes the CLF about a hybrid target — the goal, or a detour waypoint beside "
+        "the ellipse — with hysteresis; the CBF rows are the paper's, unchanged, so "
+        "safety is the QP's as before.",
+        "",
+        f"- **Continuous time** (Ts = 0): {'; '.join(ref_text(c) for c in ('qp', REMEDY))}.",
+        *(f"- {p}." for p in per_delay),
+        "",
+        "`stuck` counts the runs without progress at the end (held in front of the "
+        "ellipse, or chattering); a run may also park after crossing the ellipse (h ≤ 0), "
+        f"which is why the safe ones are counted.{why} The time to park and the effort are "
+        "in the cost table above. For the paper's two examples (no keep-out ellipse) "
+        "`deadlock_mode = 1` is the paper's controller exactly (`tests/test_detour.py`), "
+        "so they are not run again.",
+        "",
+    ]
 
 
 def _total_run_time(rows: Sequence[Row]) -> float:
@@ -206,8 +322,12 @@ def render(rows: Sequence[Row], figures: Mapping[str, str], info: Mapping[str, A
         "- The QP of Example 2 with input limits |u1|, |u2| ≤ 50 over the same Ts × d "
         "(`example2_limits`; the relaxation of `docs/theory.md` §6 where the limits leave "
         "the CBF row no room).",
-        "- The continuous-time reference of each example and controller (Ts = 0: "
-        "`cosim.experiments.reference`, solve_ivp at rtol = atol = 1e-10).",
+        "- The paper's QP and the deadlock remedy (`qp+detour`: `deadlock_mode = 1`, "
+        "`docs/theory.md` §7) over the same Ts × d in `blocked`, one keep-out ellipse across "
+        "the way to the goal (`cosim/scenarios/blocked.toml`).",
+        "- The continuous-time reference of each example and controller, and of "
+        "`qp+detour` in `blocked` (Ts = 0: `cosim.experiments.reference`, solve_ivp at "
+        "rtol = atol = 1e-10; the remedy's guards are events of the integration).",
         "- The plant is observed on a grid finer than Ts (h = Ts/N, N ≥ 4, h ≤ 1 ms), so "
         "**min h is the minimum between samples too**; `violated` means h ≤ 0 somewhere on "
         "that grid. `parks` means ρ < 10⁻³ at the stop time; `stuck` means no progress "
@@ -232,7 +352,7 @@ def render(rows: Sequence[Row], figures: Mapping[str, str], info: Mapping[str, A
         "Summary of the limits (largest Ts of the grid up to which every run was safe; "
         "largest Ts up to which every run parked):",
         "",
-        findings_table(rows),
+        findings_table(rows, order=scenario_order(r["scenario"] for r in rows)),
         "",
         "### Why, in the paper's terms",
         "",
@@ -296,6 +416,7 @@ def render(rows: Sequence[Row], figures: Mapping[str, str], info: Mapping[str, A
         f"{_limit(rows, 'example2', 'qp', 0)} and {_limit(rows, 'example2', 'qp+margin', 0)} "
         "in Example 2.",
         "",
+        *_remedy(rows),
         "### Continuous-time reference",
         "",
         _reference_table(rows),
@@ -386,7 +507,8 @@ def render_sweep(
         "",
     ]
     if refs:
-        out += ["### Continuous-time reference", "", _reference_table(rows), ""]
+        names = {k: scenarios.get(k, {}).get("name", k) for k in keys}
+        out += ["### Continuous-time reference", "", _reference_table(rows, names), ""]
     out += ["## Runs", "", "Each cell: min h (✗: violated) / time to ρ < 0.01 (— : never).", ""]
     for key in keys:
         for ctl in (v for v in VARIANTS if series(rows, key, v)):
