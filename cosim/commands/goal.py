@@ -102,6 +102,7 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
             provenance=provenance(),
             progress=not args.quiet,
             command=command_line(reproducing_argv(args)),
+            cache=args.cache,
         )
     except (DrawError, ValueError) as exc:
         return fail("benchmark-goal", exc, 2)
@@ -184,6 +185,7 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         help="co-simulation master of the sampled runs: native (the C batch master, the "
         "default) or fmpy",
     )
+    p.add_argument("--cache", help="run cache directory (default: OUT/cache)")
     p.add_argument(
         "--run-timeout",
         type=float,

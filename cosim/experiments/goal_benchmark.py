@@ -74,6 +74,9 @@ FAR_OBSTACLE = {"center": (50.0, 0.0), "semi_axes": (1.0, 1.0), "angle_deg": 0.0
 #: The controller parameters of every drawn scenario besides its obstacles.
 PARAMS = {"H_v": 1.0, "H_omega": 1.0}
 STOP_TIME = 20.0
+#: The continuous runs end where rho < REST_RHO (100 times below the parking threshold)
+#: and hold the state (``reference.simulate_reference``, ``rest_rho``).
+REST_RHO = 1e-5
 DEFAULT_N = 200
 DEFAULT_OBSTACLES = (1, 2)
 DEFAULT_TS = (0.01,)
@@ -358,7 +361,11 @@ def benchmark_configs(
         for v in chosen:
             if continuous_variant(v):
                 ctl, _, _, dm = VARIANTS[v]
-                out.append(RunConfig(sc, ctl, 0.0, stop_time=stop_time, deadlock_mode=dm))
+                out.append(
+                    RunConfig(
+                        sc, ctl, 0.0, stop_time=stop_time, deadlock_mode=dm, rest_rho=REST_RHO
+                    )
+                )
         for ts in Ts:
             for d in delays:
                 for v in chosen + (sampled_only if d > 0 else []):
@@ -494,9 +501,10 @@ def run_benchmark(
     provenance: dict[str, Any] | None = None,
     progress: bool = True,
     command: str = "",
+    cache: str | Path | None = None,
 ) -> dict[str, Any]:
     """Draw, write the scenario files, run every configuration (``run_sweep``, cached in
-    ``out_dir/cache``), re-simulate the example's paths and write
+    ``cache``, default ``out_dir/cache``), re-simulate the example's paths and write
     ``out_dir/goal_benchmark.json``; return its data.
 
     ``run``/``versions``: the run function bound to the FMUs and their versions
@@ -513,7 +521,7 @@ def run_benchmark(
         cfg.scenario_object()  # the files load back (validated)
     result = run_sweep(
         configs,
-        out / "cache",
+        Path(cache) if cache is not None else out / "cache",
         jobs=jobs,
         progress=progress,
         versions=versions,
@@ -593,6 +601,7 @@ def thresholds() -> dict[str, float]:
         "rho_stuck": m.RHO_STUCK,
         "diverge_factor": m.DIVERGE_FACTOR,
         "diverge_speed": m.DIVERGE_SPEED,
+        "rest_rho": REST_RHO,
     }
 
 

@@ -17,6 +17,13 @@ v = 2e-3 m/s) and the explicit method inches along at its stability limit. When 
 of its last ``STIFF_WINDOW`` accepted steps is below ``STIFF_STEP`` the run continues with
 Radau at the same tolerances (docs/examples.md, "Accuracy").
 
+At rest at the goal (optional, ``rest_rho``): below rho = ``rest_rho`` (100 times below
+the parking threshold of the metrics) the run is parked whatever follows, but the blend
+into braking (rho < 2 rho_min) makes the last stretch crawl for Radau too (a minute of
+wall time for the last microns in some random runs). With ``rest_rho`` set the
+integration ends at that event and the state is held from there to the stop time
+(``solver["t_rest"]``); the benchmarks use it, the examples and studies do not.
+
 Budgets: a run stops after ``max_wall`` seconds of wall-clock time or ``max_nfev``
 right-hand-side evaluations and returns what it has, marked ``complete = False``.
 """
@@ -274,6 +281,7 @@ def simulate_reference(
     max_wall: float | None = MAX_WALL,
     max_nfev: int | None = MAX_NFEV,
     progress: bool = False,
+    rest_rho: float | None = None,
 ) -> ReferenceResult:
     """Integrate the continuous closed loop of a scenario.
 
@@ -295,6 +303,9 @@ def simulate_reference(
         Budget of right-hand-side evaluations; None: unbounded.
     progress : bool
         A line on stderr every LOG_INTERVAL seconds (simulated time reached, evaluations).
+    rest_rho : float or None
+        End the integration where rho falls below it and hold the state to the stop time
+        (module docstring); None: integrate to the stop time.
 
     Returns
     -------
@@ -329,6 +340,14 @@ def simulate_reference(
 
     rho_stiff.direction = -1
     rho_stiff.terminal = True
+
+    def at_rest(t: float, s: np.ndarray) -> float:
+        return math.hypot(s[0], s[1]) - (rest_rho or 0.0)
+
+    at_rest.direction = -1
+    at_rest.terminal = True
+    rest = [] if rest_rho is None else [at_rest]
+    t_rest = None
     grid = output_grid(scenario.stop_time, dt_out)
     t0, y0 = 0.0, np.asarray(scenario.initial_state, dtype=float)
     target = GOAL if supervisor is None else supervisor.advance(GOAL, y0, 0.0)
@@ -344,7 +363,7 @@ def simulate_reference(
     # end a segment at the event of their guard, or at the end of the dwell time.
     while True:
         phase_method = methods[-1]
-        base = [h_zero, rho_settle] + ([rho_stiff] if phase_method == method else [])
+        base = [h_zero, rho_settle] + ([rho_stiff] if phase_method == method else []) + rest
         t_end, guards = scenario.stop_time, []
         if supervisor is not None:
             dwell_end = switches[-1][1].since + DWELL
@@ -395,6 +414,12 @@ def simulate_reference(
         if watch.reason is not None:
             stopped = watch.reason
             break
+        if rest and sol.t_events[len(base) - 1].size:  # at rest at the goal: hold
+            t_rest = float(sol.t_events[len(base) - 1][0])
+            held = grid[grid > t_rest]
+            ts.append(held)
+            ys.append(np.repeat(sol.y_events[len(base) - 1][0][:, None], held.size, axis=1))
+            break
         fired = [i for i in range(len(base), len(base) + len(guards)) if sol.t_events[i].size]
         if fired:  # a guard of the remedy: switch at its event
             k = fired[0]
@@ -430,6 +455,7 @@ def simulate_reference(
             "message": "; ".join(names) if stopped is None else stopped,
             "wall_time": wall,
             "t_stiff": t_stiff,
+            "t_rest": t_rest,
             "switches": len(switches) - 1,
         },
         complete=stopped is None,

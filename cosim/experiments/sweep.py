@@ -86,6 +86,7 @@ class RunConfig:
     engine: str = ENGINES[0]
     coupling: str = COUPLINGS[0]  # the master's coupling order (cosim.engine.master)
     deadlock_mode: int = 0  # the deadlock remedy (docs/theory.md, section 7), also at Ts = 0
+    rest_rho: float | None = None  # Ts = 0: hold the state once rho < rest_rho (reference)
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -224,7 +225,7 @@ def run_one(config: RunConfig, fmus: dict[str, str] | None = None) -> dict[str, 
     if config.continuous:
         from cosim.experiments.reference import simulate_reference
 
-        ref = simulate_reference(sc)
+        ref = simulate_reference(sc, rest_rho=config.rest_rho)
         if not ref.complete:
             raise RunTimeout(ref.stopped)
         summary = ref.summary()

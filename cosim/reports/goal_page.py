@@ -185,7 +185,15 @@ def render(data: dict[str, Any]) -> str:
         + " with d = "
         + ", ".join(str(d) for d in info["delay_samples"])
         + f" samples of delay (the predictor only at d > 0); stop time {info['stop_time']:g} s, "
-        f"engine `{info['engine']}`.",
+        f"engine `{info['engine']}`."
+        + (
+            f" A continuous run ends where rho < {th['rest_rho']:g} m (at rest at the goal, "
+            f"{th['rho_converged'] / th['rest_rho']:g} times below the parking threshold) and "
+            "its state is held to the stop time: the blend into braking near the goal makes "
+            "the last microns crawl for the integrator."
+            if "rest_rho" in th
+            else ""
+        ),
         "- **Metrics** (`cosim.experiments.metrics`): *safe*: h > 0 at every point of the "
         "plant grid (the reference: no event h = 0) and not diverged (completed, final rho at "
         f"most {th['diverge_factor']:g} times the initial rho, final speeds at most "
