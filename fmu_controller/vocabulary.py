@@ -28,3 +28,13 @@ def variant_name(
     """The study variant of a controller configuration (``qp+margin+predict``, ...)."""
     options = ("+margin" if margin_mode else "") + ("+predict" if predict_delay else "")
     return mode + options + ("+detour" if deadlock_mode else "")
+
+
+#: Variant name -> (mode, margin_mode, predict_delay, deadlock_mode) of every variant.
+VARIANT_OPTIONS = {
+    variant_name(c, m, p, dm): (c, m, p, dm)
+    for c in MODES
+    for m in (0, 1)
+    for p in (False, True)
+    for dm in (0, 1)
+}

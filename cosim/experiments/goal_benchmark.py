@@ -49,7 +49,7 @@ from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.obstacles import ellipse_coefficients
 from cosim.experiments.scenarios import Scenario, document_toml
 from fmu_controller.params import SAFE_SET, ControllerParams
-from fmu_controller.vocabulary import MODES, variant_name
+from fmu_controller.vocabulary import VARIANT_OPTIONS, variant_name
 
 START_DISTANCE = (4.0, 8.0)
 FRACTION = (0.3, 0.7)
@@ -88,13 +88,7 @@ SAMPLED_VARIANTS = ("qp+margin+predict", "qp+margin+predict+detour")
 #: The paper's QP: the baseline of every group.
 BASELINE = "qp"
 #: Variant name -> (controller, margin_mode, predict_delay, deadlock_mode).
-VARIANTS = {
-    variant_name(c, m, p, dm): (c, m, p, dm)
-    for c in MODES
-    for m in (0, 1)
-    for p in (False, True)
-    for dm in (0, 1)
-}
+VARIANTS = VARIANT_OPTIONS
 #: Keep every DECIMATE-th point of the example's 1 ms paths in the stored data.
 DECIMATE = 10
 

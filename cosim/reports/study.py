@@ -50,7 +50,7 @@ from cosim.reports.study_rows import (  # noqa: E402
     variants,
 )
 from cosim.reports.study_text import render_data, render_sweep, scenario_order  # noqa: E402
-from fmu_controller.vocabulary import MODES, variant_name  # noqa: E402
+from fmu_controller.vocabulary import MODES, VARIANT_OPTIONS  # noqa: E402
 
 DPI = 100
 
@@ -474,17 +474,6 @@ def write_study_page(doc: str | os.PathLike) -> Path:
     with atomic_writer(doc) as f:
         f.write(render_data(data))
     return doc
-
-
-#: Variant name -> (controller, margin_mode, predict_delay, deadlock_mode)
-#: (``fmu_controller.vocabulary``).
-VARIANT_OPTIONS = {
-    variant_name(c, m, p, dm): (c, m, p, dm)
-    for c in MODES
-    for m in (0, 1)
-    for p in (False, True)
-    for dm in (0, 1)
-}
 
 
 def sweep_configs(
