@@ -235,6 +235,7 @@ def render(data: dict[str, Any]) -> str:
             f"| {c['variant']} | {c['n']} | {frac} | {_seconds(c['median_t_park'])} |"
         )
     lines += ["", "## Findings", "", *_findings(data, cell_list)]
+    lines += ["", "## Why parked and reached differ", "", WHY_HEADING]
     example = data.get("example")
     lines += ["", "## Typical paths", ""]
     if example is None:
@@ -316,6 +317,7 @@ def _findings(data: dict[str, Any], cell_list: Sequence[dict[str, Any]]) -> list
                 f"{_pct(c['stuck'], c['n'])}, safe {_pct(c['safe'], c['n'])}"
             )
         out.append(text + ".")
+    out += _goal_check(cell_list) + _heading_gap(cell_list)
     same = _identical_detour_rows(data)
     if same is not None:
         equal, total = same
@@ -332,6 +334,86 @@ def _findings(data: dict[str, Any], cell_list: Sequence[dict[str, Any]]) -> list
                 "baseline run (the remedy did not switch in them)."
             )
     return out or ["- No rows."]
+
+
+#: Why a run can reach the goal without its heading (prose without numbers: the numbers
+#: are in the table and the findings).
+WHY_HEADING = (
+    "*Parked* asks for the goal pose, *reached* for the goal position. In continuous time "
+    "the paper's QP brings the heading to theta = 0 as rho -> 0 (the strict Lyapunov "
+    "function V contains alpha and phi). Sampled, the last centimetres differ: near the "
+    "goal the QP, whose CLF row the relaxation delta may give up at the price m, lets the "
+    "CLF grow while the robot passes close by the origin; phi = atan2(y, x) then swings "
+    "through a large angle, and the robot comes to rest inside the parking radius with "
+    "the heading it has when rho reaches the blend into braking (docs/theory.md, section "
+    "4). This happens with and without obstacles and with and without the remedy, which "
+    "only changes where the CLF aims while the robot is near a keep-out ellipse; it is a "
+    "sampled-data property of the paper's QP at the goal, and the rows at the shorter "
+    "sample period show how it depends on Ts. The remedy's own job, no run held in front "
+    "of an obstacle, is measured by *stuck* and *reached*."
+)
+#: The issue's goal for the remedy: every run safe, at least this fraction parked.
+PARK_GOAL = 0.95
+
+
+def _goal_check(cell_list: Sequence[dict[str, Any]]) -> list[str]:
+    """Per `+detour` row: is the goal (100 % safe, >= PARK_GOAL parked) met, and if not,
+    by how much parked, and how much of the shortfall is the heading (reached, not
+    parked)."""
+    out = []
+    for c in cell_list:
+        if not c["variant"].endswith("+detour"):
+            continue
+        n, where = (
+            c["n"],
+            f"{_obstacles_label(c['obstacles'])} obstacle(s), "
+            + timing_label(c["Ts"], c["delay_samples"]),
+        )
+        safe_ok, park_ok = c["safe"] == n, c["parked"] >= PARK_GOAL * n
+        verdict = "met" if safe_ok and park_ok else "not met"
+        text = (
+            f"- Goal (all safe, ≥ {100 * PARK_GOAL:g} % parked), `{c['variant']}`, {where}: "
+            f"**{verdict}**: safe {c['safe']}/{n}, parked {c['parked']}/{n}"
+        )
+        if not park_ok:
+            text += (
+                f", reached {c['reached']}/{n} (so {c['reached'] - c['parked']} runs reach the "
+                "goal but not its heading), stuck "
+                f"{c['stuck']}/{n}"
+            )
+        out.append(text + ".")
+    return out
+
+
+def _heading_gap(cell_list: Sequence[dict[str, Any]]) -> list[str]:
+    """Per timing: the runs that reach the goal position but end with |theta| above the
+    parking threshold, over every variant and obstacle count."""
+    by_timing: dict[tuple, list[int]] = {}
+    for c in cell_list:
+        gap = by_timing.setdefault((c["Ts"], c["delay_samples"]), [0, 0])
+        gap[0] += c["reached"] - c["parked"]
+        gap[1] += c["reached"]
+    if not by_timing:
+        return []
+    timings = sorted(by_timing)
+    parts = [
+        f"{timing_label(ts, d)}: {by_timing[ts, d][0]} of {by_timing[ts, d][1]}"
+        for ts, d in timings
+    ]
+    rate = [by_timing[t][0] / max(1, by_timing[t][1]) for t in timings]
+    facts = []
+    if timings[0][0] == 0.0 and by_timing[timings[0]][0] == 0:
+        facts.append("none in continuous time")
+    sampled = [r for t, r in zip(timings, rate, strict=True) if t[0] > 0.0]
+    if len(sampled) > 1 and all(a <= b for a, b in zip(sampled, sampled[1:], strict=False)):
+        facts.append("more at the longer sample period")
+    return [
+        "- Heading at the goal: of the runs that reach rho < the parking threshold (all "
+        "variants and obstacle counts), those that end with |theta| above it: "
+        + "; ".join(parts)
+        + (f" ({', '.join(facts)})" if facts else "")
+        + ". See 'Why parked and reached differ' below."
+    ]
 
 
 def _identical_detour_rows(data: dict[str, Any]) -> tuple[int, int] | None:
