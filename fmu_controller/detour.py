@@ -9,7 +9,8 @@ state of a hybrid controller; it changes only when a guard fires:
   ellipse and the segment from the robot to the goal comes closer than R_ENTER to it
   (the QP is about to hold the robot in front of it): plan a waypoint around it;
 - waypoint, ``GUARD_VISIBLE``: the segment to the goal clears every ellipse by R_LEAVE
-  > R_ENTER (hysteresis): back to the goal;
+  > R_ENTER (hysteresis): back to the goal (both thresholds are smaller for an ellipse
+  close to the goal, ``goal_thresholds``, so that the goal can become visible at all);
 - waypoint, ``GUARD_ARRIVED``: the robot is within R_ARRIVE of the waypoint (in the
   normalized coordinates of the ellipse it goes around): plan again from here;
 - waypoint, ``GUARD_WAY_BLOCKED``: the robot is within R_NEAR of another ellipse that
@@ -42,6 +43,9 @@ R_ENTER = 1.4
 R_NEAR = 2.0
 #: Normalized clearance of the segment to the goal above which the goal is visible again.
 R_LEAVE = 1.6
+#: With the goal near an ellipse, r_leave is at most this share of the way from 1 to the
+#: goal's own normalized radius (``goal_thresholds``).
+LEAVE_SHARE = 0.9
 #: Radius (normalized) of the circle around a blocking ellipse that waypoints go around.
 R_WAYPOINT = 1.8
 #: Normalized distance at which a waypoint counts as reached.
@@ -75,6 +79,8 @@ class Frame:
     h_min: float
     m: tuple[float, float, float]  # M = [[m11, m12], [m12, m22]]
     m_inv: tuple[float, float, float]
+    r_enter: float = R_ENTER  # this ellipse's thresholds (``goal_thresholds``)
+    r_leave: float = R_LEAVE
 
     def to_normalized(self, x: float, y: float) -> tuple[float, float]:
         dx, dy = x - self.xc, y - self.yc
@@ -86,8 +92,22 @@ class Frame:
         return self.xc + i11 * qx + i12 * qy, self.yc + i12 * qx + i22 * qy
 
 
+def goal_thresholds(r_goal: float) -> tuple[float, float]:
+    """(r_enter, r_leave) of an ellipse whose normalized radius at the goal is r_goal.
+
+    A segment that ends at the goal clears the ellipse by at most r_goal, so with the goal
+    closer than R_LEAVE the goal could never become visible again: both thresholds then
+    shrink towards 1 in proportion, keeping r_enter < r_leave <= 1 + LEAVE_SHARE
+    (r_goal - 1) < r_goal. Far from the goal (r_goal >= 1 + (R_LEAVE - 1) / LEAVE_SHARE)
+    they are R_ENTER and R_LEAVE.
+    """
+    k = min(1.0, LEAVE_SHARE * (r_goal - 1.0) / (R_LEAVE - 1.0))
+    return 1.0 + k * (R_ENTER - 1.0), 1.0 + k * (R_LEAVE - 1.0)
+
+
 def keep_out_frames(params: ControllerParams, kernel_params: Sequence[float]) -> list[Frame]:
-    """The frames of the obstacles that are keep-out ellipses (the others are skipped)."""
+    """The frames of the obstacles that are keep-out ellipses (the others are skipped),
+    with their thresholds for the goal (``goal_thresholds``)."""
     frames = []
     for i, c in enumerate(params.obstacles):
         try:
@@ -96,17 +116,17 @@ def keep_out_frames(params: ControllerParams, kernel_params: Sequence[float]) ->
             continue
         out = dict(zip(_kernel.FRAME_OUTPUTS, values, strict=True))
         if c[3] > 0.0 and out["det_Q"] > 0.0 and out["h_min"] < 0.0:
-            frames.append(
-                Frame(
-                    i,
-                    tuple(c),
-                    float(out["xc"]),
-                    float(out["yc"]),
-                    float(out["h_min"]),
-                    (float(out["m11"]), float(out["m12"]), float(out["m22"])),
-                    (float(out["i11"]), float(out["i12"]), float(out["i22"])),
-                )
+            frame = Frame(
+                i,
+                tuple(c),
+                float(out["xc"]),
+                float(out["yc"]),
+                float(out["h_min"]),
+                (float(out["m11"]), float(out["m12"]), float(out["m22"])),
+                (float(out["i11"]), float(out["i12"]), float(out["i22"])),
             )
+            r_enter, r_leave = goal_thresholds(math.hypot(*frame.to_normalized(0.0, 0.0)))
+            frames.append(replace(frame, r_enter=r_enter, r_leave=r_leave))
     return frames
 
 
@@ -152,31 +172,33 @@ class Supervisor:
         self.kernel_params = tuple(kernel_params)
         self.frames = keep_out_frames(params, self.kernel_params)
 
-    def clearance(
+    def clearances(
         self, a: Sequence[float], b: Sequence[float], skip: int = -1
-    ) -> tuple[float, Frame | None]:
-        """(least normalized clearance of the segment a -> b over the keep-out ellipses
-        other than ``skip``, the first ellipse along it closer than R_ENTER or None)."""
-        least, first, first_s = math.inf, None, math.inf
-        for f in self.frames:
-            if f.index == skip:
-                continue
-            r, s = segment_clearance(f, a, b, self.kernel_params)
-            least = min(least, r)
-            if r < R_ENTER and s < first_s:
+    ) -> list[tuple[Frame, float, float]]:
+        """(frame, r, s) of ``segment_clearance`` for every keep-out ellipse but ``skip``."""
+        return [
+            (f, *segment_clearance(f, a, b, self.kernel_params))
+            for f in self.frames
+            if f.index != skip
+        ]
+
+    def first_blocker(self, a: Sequence[float], b: Sequence[float], skip: int = -1):
+        """The first ellipse along a -> b (least s) that it passes within its r_enter, or
+        None (the guards fire at equality, so this counts r = r_enter as blocked too)."""
+        first, first_s = None, math.inf
+        for f, r, s in self.clearances(a, b, skip):
+            if r <= f.r_enter and s < first_s:
                 first, first_s = f, s
-        return least, first
+        return first
 
     def near_and_blocking(self, p: Sequence[float], aim: Sequence[float], skip: int = -1) -> float:
-        """min over the ellipses (but ``skip``) of max(r_i(p) - R_NEAR, c_i - R_ENTER), with
-        r_i the normalized radius of p and c_i the clearance of the segment p -> aim: <= 0
-        where the robot is near an ellipse that blocks its way (continuous in p)."""
+        """min over the ellipses (but ``skip``) of max(r_i(p) - R_NEAR, c_i - r_enter_i),
+        with r_i the normalized radius of p and c_i the clearance of the segment p -> aim:
+        <= 0 where the robot is near an ellipse that blocks its way (continuous in p)."""
         out = GUARD_OFF
-        for f in self.frames:
-            if f.index != skip:
-                r = math.hypot(*f.to_normalized(p[0], p[1]))
-                c, _ = segment_clearance(f, p, aim, self.kernel_params)
-                out = min(out, max(r - R_NEAR, c - R_ENTER))
+        for f, c, _ in self.clearances(p, aim, skip):
+            r = math.hypot(*f.to_normalized(p[0], p[1]))
+            out = min(out, max(r - R_NEAR, c - f.r_enter))
         return out
 
     def guards(self, target: Target, p: Sequence[float]) -> tuple[float, ...]:
@@ -187,8 +209,7 @@ class Supervisor:
         if not target.detour:
             out[GUARD_BLOCKED] = self.near_and_blocking(p, (0.0, 0.0))
             return tuple(out)
-        to_goal, _ = self.clearance(p, (0.0, 0.0))
-        out[GUARD_VISIBLE] = R_LEAVE - to_goal
+        out[GUARD_VISIBLE] = max(f.r_leave - c for f, c, _ in self.clearances(p, (0.0, 0.0)))
         frame = self.frame(target.obstacle)
         qx, qy = frame.to_normalized(p[0], p[1])
         wx, wy = frame.to_normalized(target.x, target.y)
@@ -225,7 +246,7 @@ class Supervisor:
         p = (float(state[0]), float(state[1]))
         aim, frame, sides = (0.0, 0.0), None, list(sides)
         for _ in range(MAX_NEST):
-            _, blocker = self.clearance(p, aim, skip=-1 if frame is None else frame.index)
+            blocker = self.first_blocker(p, aim, skip=-1 if frame is None else frame.index)
             if blocker is None:
                 break
             frame = blocker

@@ -18,6 +18,7 @@ from fmu_controller.detour import (
     DWELL,
     GOAL,
     GUARD_BLOCKED,
+    GUARD_VISIBLE,
     R_WAYPOINT,
     Supervisor,
     Target,
@@ -231,3 +232,36 @@ def test_radii_are_ordered_as_the_theory_needs():
     assert 1.0 < detour.R_ENTER < detour.R_LEAVE < detour.R_WAYPOINT
     assert detour.R_NEAR > 1.0 and 0.0 < detour.TURN_MIN <= detour.TURN_MAX < math.pi / 2
     assert detour.R_WAYPOINT * math.tan(detour.TURN_MIN) > detour.R_ARRIVE
+
+
+@settings(max_examples=60, deadline=None)
+@given(**ELLIPSE)
+def test_the_goal_can_become_visible_from_near_it_even_next_to_an_ellipse(
+    center, semi_axes, angle_deg
+):
+    """A segment ending at the goal clears an ellipse by at most the goal's own radius:
+    the thresholds shrink for an ellipse near the goal, so just beside the goal (on the
+    side away from the ellipse) the goal is visible, however close the ellipse is."""
+    params = _params((center, semi_axes, angle_deg))
+    if params.h(0.0, 0.0) <= 0.0:
+        return
+    sup = _supervisor(params)
+    (frame,) = sup.frames
+    assert 1.0 < frame.r_enter < frame.r_leave < math.hypot(*frame.to_normalized(0.0, 0.0))
+    away = np.array([-frame.xc, -frame.yc]) / max(1e-12, math.hypot(frame.xc, frame.yc))
+    p = 1e-6 * away
+    detour = Target(True, frame.xc, frame.yc, 0.0, False, frame.index)
+    assert sup.guards(detour, (*p, 0.0, 0.0, 0.0))[GUARD_VISIBLE] <= 0.0
+
+
+def test_goal_next_to_an_ellipse_is_reached_with_the_remedy():
+    """The goal 0.18 m from a keep-out ellipse (normalized radius 1.18 < R_ENTER): the
+    remedy goes round it and parks; before the thresholds shrank near the goal the goal
+    could never become visible again and the waypoints circled the ellipse."""
+    sc = load_scenario("blocked").replace(
+        params=_params(((0.0, 1.0), (0.9, 0.85), 0.0)),
+        initial_state=(-2.5, 3.5, 0.0, 0.0, 0.0),
+        stop_time=25.0,
+    )
+    rho, min_h = _sampled_run(sc, 1)
+    assert rho < 1e-3 and min_h > 0.0

@@ -201,6 +201,7 @@ typedef struct {
     double c[6];     /* coefficients c0 .. cyy */
     double xc, yc, hMin;
     double m[3], mi[3]; /* M = [[m11, m12], [m12, m22]] and M^-1 */
+    double rEnter, rLeave; /* this ellipse's thresholds (detour.goal_thresholds) */
 } Frame;
 
 typedef struct {
@@ -240,6 +241,13 @@ static void initSupervisor(ModelInstance *comp, const double *par, Supervisor *s
         f->hMin = out[CTL_FOUT_h_min];
         f->m[0] = out[CTL_FOUT_m11]; f->m[1] = out[CTL_FOUT_m12]; f->m[2] = out[CTL_FOUT_m22];
         f->mi[0] = out[CTL_FOUT_i11]; f->mi[1] = out[CTL_FOUT_i12]; f->mi[2] = out[CTL_FOUT_i22];
+        {   /* detour.goal_thresholds of the goal's normalized radius */
+            double q[2];
+            toNormalized(f, 0.0, 0.0, q);
+            const double k = pyMin(1.0, LEAVE_SHARE * (hypot(q[0], q[1]) - 1.0) / (R_LEAVE - 1.0));
+            f->rEnter = 1.0 + k * (R_ENTER - 1.0);
+            f->rLeave = 1.0 + k * (R_LEAVE - 1.0);
+        }
         sv->n++;
     }
 }
@@ -269,25 +277,38 @@ static double segmentClearance(const Supervisor *sv, const Frame *f, const doubl
     return sqrt(pyMax(0.0, 1.0 - h / f->hMin));
 }
 
-/* Supervisor.clearance: the least clearance of a -> b over the frames but ``skip``
- * (returned) and the first frame along it closer than R_ENTER (*first, or NULL). */
-static double clearance(const Supervisor *sv, const double a[2], const double b[2], int skip,
-                        const Frame **first)
+/* Supervisor.first_blocker: the first frame (least s) along a -> b, but ``skip``, that it
+ * passes within its rEnter, or NULL. */
+static const Frame *firstBlocker(const Supervisor *sv, const double a[2], const double b[2],
+                                 int skip)
 {
-    double least = INFINITY, firstS = INFINITY;
-    *first = NULL;
+    const Frame *first = NULL;
+    double firstS = INFINITY;
     for (int k = 0; k < sv->n; k++) {
         const Frame *f = &sv->frames[k];
         double s, r;
         if (f->index == skip) continue;
         r = segmentClearance(sv, f, a, b, &s);
-        least = pyMin(least, r);
-        if (r < R_ENTER && s < firstS) {
-            *first = f;
+        if (r <= f->rEnter && s < firstS) {
+            first = f;
             firstS = s;
         }
     }
-    return least;
+    return first;
+}
+
+/* Supervisor.guards, GUARD_VISIBLE: max over the frames of rLeave - the clearance of
+ * p -> goal (<= 0 where the goal is in view of every ellipse). */
+static double visible(const Supervisor *sv, const double p[2])
+{
+    static const double origin[2] = {0.0, 0.0};
+    double out = 0.0, s;
+    for (int k = 0; k < sv->n; k++) {
+        const Frame *f = &sv->frames[k];
+        const double g = f->rLeave - segmentClearance(sv, f, p, origin, &s);
+        out = k == 0 ? g : pyMax(out, g);
+    }
+    return out;
 }
 
 /* Supervisor.near_and_blocking: <= 0 where p is near an ellipse (but ``skip``) that
@@ -303,7 +324,7 @@ static double nearAndBlocking(const Supervisor *sv, const double p[2], const dou
             toNormalized(f, p[0], p[1], q);
             const double r = hypot(q[0], q[1]);
             const double c = segmentClearance(sv, f, p, aim, &s);
-            out = pyMin(out, pyMax(r - R_NEAR, c - R_ENTER));
+            out = pyMin(out, pyMax(r - R_NEAR, c - f->rEnter));
         }
     }
     return out;
@@ -314,14 +335,14 @@ static void guards(const Supervisor *sv, const DetourTarget *t, const double p[2
                    double g[N_GUARDS])
 {
     static const double origin[2] = {0.0, 0.0};
-    const Frame *first, *f;
+    const Frame *f;
     for (int k = 0; k < N_GUARDS; k++) g[k] = GUARD_OFF;
     if (sv->n == 0) return;
     if (!t->detour) {
         g[GUARD_BLOCKED] = nearAndBlocking(sv, p, origin, -1);
         return;
     }
-    g[GUARD_VISIBLE] = R_LEAVE - clearance(sv, p, origin, -1, &first);
+    g[GUARD_VISIBLE] = visible(sv, p);
     f = frameOf(sv, t->obstacle);
     if (f) {
         double q[2], w[2];
@@ -373,9 +394,8 @@ static DetourTarget plan(const Supervisor *sv, const int *sides, const double st
     double aim[2] = {0.0, 0.0};
     const Frame *frame = NULL;
     for (int n = 0; n < MAX_NEST; n++) {
-        const Frame *blocker;
+        const Frame *blocker = firstBlocker(sv, p, aim, frame == NULL ? -1 : frame->index);
         double w[2];
-        clearance(sv, p, aim, frame == NULL ? -1 : frame->index, &blocker);
         if (blocker == NULL) break;
         frame = blocker;
         if (t.sides[frame->index] == 0) t.sides[frame->index] = side(frame, p, aim);

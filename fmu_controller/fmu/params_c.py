@@ -53,6 +53,7 @@ CONSTANTS = {
             "R_ENTER",
             "R_NEAR",
             "R_LEAVE",
+            "LEAVE_SHARE",
             "R_WAYPOINT",
             "R_ARRIVE",
             "TURN_MIN",

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{cc9c58cb-72cf-88c1-78b5-c37ff2a306d8}"
+#define MODEL_GUID "{f38e713f-d406-c2b7-a9dc-08945826bafe}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

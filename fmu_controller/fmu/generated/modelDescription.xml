@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="SafetyController"
-  guid="{cc9c58cb-72cf-88c1-78b5-c37ff2a306d8}"
+  guid="{f38e713f-d406-c2b7-a9dc-08945826bafe}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat"

@@ -20,6 +20,7 @@
 #define R_ENTER 1.4 /* detour.R_ENTER */
 #define R_NEAR 2.0 /* detour.R_NEAR */
 #define R_LEAVE 1.6 /* detour.R_LEAVE */
+#define LEAVE_SHARE 0.9 /* detour.LEAVE_SHARE */
 #define R_WAYPOINT 1.8 /* detour.R_WAYPOINT */
 #define R_ARRIVE 0.5 /* detour.R_ARRIVE */
 #define TURN_MIN 0.39269908169872414 /* detour.TURN_MIN */

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{6a50c3a2-cd29-4ba9-7453-8e2a71bcb05d}"
+#define MODEL_GUID "{1e70f69e-ab86-c3ba-dc84-6d5c69789a78}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="SafetyController"
-  instantiationToken="{6a50c3a2-cd29-4ba9-7453-8e2a71bcb05d}"
+  instantiationToken="{1e70f69e-ab86-c3ba-dc84-6d5c69789a78}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat">
