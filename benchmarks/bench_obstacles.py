@@ -1,4 +1,5 @@
-"""Controller FMU step time with N = 1, 2, 4, 8 obstacles, with and without input limits.
+"""Controller FMU step time with N = 1, 2, 4, 8 obstacles, with and without input limits,
+and with the deadlock remedy (``deadlock_mode = 1``, its guards evaluated every sample).
 
 Closed loop in the C host (``fmi_runtime/host/fmu_host.c --bench``, no Python in the
 loop): the corridor scenario's start, Ts = h = 1 ms, N keep-out discs (the first N of
@@ -6,7 +7,8 @@ the corridor's three ellipses, then discs far from the path, so that every obsta
 evaluated and the QP rows are those of N obstacles), limits 50 m/s^2 and 50 rad/s^2 or
 none. Prints, per case, the median, 99th percentile and worst controller round trip
 (set inputs, get outputs, doStep) and the ratio of the median to the one-obstacle,
-unlimited case. Run: ``.venv/bin/python benchmarks/bench_obstacles.py [N_STEPS]``.
+unlimited case of the paper (remedy off).
+Run: ``.venv/bin/python benchmarks/bench_obstacles.py [N_STEPS]``.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ TS = 1e-3
 FAR_DISCS = tuple((20.0 + 3 * k, 15.0) for k in range(8))  # centres far from the path
 
 
-def scenario(n: int, limited: bool):
-    """The corridor scenario with n obstacles, limited or not."""
+def scenario(n: int, limited: bool, deadlock_mode: int = 0):
+    """The corridor scenario with n obstacles, limited or not, remedy on or off."""
     base = load_scenario("corridor")
     obstacles = list(base.params.obstacles)[:n]
     for cx, cy in FAR_DISCS[: n - len(obstacles)]:
@@ -39,17 +41,19 @@ def scenario(n: int, limited: bool):
     first = dict(zip(SAFE_SET, obstacles[0], strict=True))
     limits = {"u1_max": 50.0, "u2_max": 50.0} if limited else {"u1_max": 0.0, "u2_max": 0.0}
     params = base.params.replace(**first, extra_obstacles=tuple(obstacles[1:]), **limits)
-    return base.replace(params=params, Ts=TS)
+    return base.replace(params=params, Ts=TS, deadlock_mode=deadlock_mode)
 
 
-def measure(fmus: dict, exe: Path, n: int, limited: bool, steps: int) -> dict[str, float]:
+def measure(
+    fmus: dict, exe: Path, n: int, limited: bool, deadlock_mode: int, steps: int
+) -> dict[str, float]:
     """Controller round trip statistics (s) of one case."""
     plant, ctrl = fmus["ForceUnicycle"], fmus["SafetyController"]
     pv = {v.name: v.valueReference for v in read_model_description(plant).modelVariables}
     cmd = read_model_description(ctrl).modelVariables
     cv = {v.name: v.valueReference for v in cmd}
     kinds = {v.name: v.type for v in cmd}
-    sc = scenario(n, limited)
+    sc = scenario(n, limited, deadlock_mode)
     args = [str(exe), "--plant", *host_args(plant), "--controller", *host_args(ctrl)]
     args += ["--bench", str(steps), "--step", repr(TS)]
     for name, value in plant_values(sc).items():
@@ -70,15 +74,17 @@ def main(steps: int = 20000) -> None:
     fmus = build_all(ROOT / "build" / "fmus")
     with tempfile.TemporaryDirectory() as tmp:
         exe = build_c_host(Path(tmp))
-        cases = [(n, limited) for limited in (False, True) for n in (1, 2, 4, 8)]
+        cases = [(n, lim, dm) for dm in (0, 1) for lim in (False, True) for n in (1, 2, 4, 8)]
         rows = {case: measure(fmus, exe, *case, steps) for case in cases}
-    base = rows[1, False]["median"]
+    base = rows[1, False, 0]["median"]
     print(f"SafetyController.fmu in the C host, corridor start, Ts = h = 1 ms, {steps} steps")
-    print(f"{'N':>2} {'limits':>7} {'median us':>10} {'p99 us':>8} {'max us':>8} {'ratio':>6}")
-    for (n, lim), r in rows.items():
+    head = f"{'N':>2} {'limits':>7} {'remedy':>6} {'median us':>10} {'p99 us':>8} {'max us':>8}"
+    print(f"{head} {'ratio':>6}")
+    for (n, lim, dm), r in rows.items():
         print(
-            f"{n:>2} {'50/50' if lim else 'none':>7} {r['median'] * 1e6:>10.2f} "
-            f"{r['p99'] * 1e6:>8.2f} {r['max'] * 1e6:>8.2f} {r['median'] / base:>6.2f}"
+            f"{n:>2} {'50/50' if lim else 'none':>7} {'on' if dm else 'off':>6} "
+            f"{r['median'] * 1e6:>10.2f} {r['p99'] * 1e6:>8.2f} {r['max'] * 1e6:>8.2f} "
+            f"{r['median'] / base:>6.2f}"
         )
 
 
