@@ -339,18 +339,19 @@ def _findings(data: dict[str, Any], cell_list: Sequence[dict[str, Any]]) -> list
 #: Why a run can reach the goal without its heading (prose without numbers: the numbers
 #: are in the table and the findings).
 WHY_HEADING = (
-    "*Parked* asks for the goal pose, *reached* for the goal position. In continuous time "
-    "the paper's QP brings the heading to theta = 0 as rho -> 0 (the strict Lyapunov "
-    "function V contains alpha and phi). Sampled, the last centimetres differ: near the "
-    "goal the QP, whose CLF row the relaxation delta may give up at the price m, lets the "
-    "CLF grow while the robot passes close by the origin; phi = atan2(y, x) then swings "
-    "through a large angle, and the robot comes to rest inside the parking radius with "
-    "the heading it has when rho reaches the blend into braking (docs/theory.md, section "
-    "4). This happens with and without obstacles and with and without the remedy, which "
-    "only changes where the CLF aims while the robot is near a keep-out ellipse; it is a "
-    "sampled-data property of the paper's QP at the goal, and the rows at the shorter "
-    "sample period show how it depends on Ts. The remedy's own job, no run held in front "
-    "of an obstacle, is measured by *stuck* and *reached*."
+    "*Parked* asks for the goal pose, *reached* for the goal position. The paper's strict "
+    "Lyapunov function contains alpha and phi, so its analysis promises theta -> 0 as "
+    "well; in the runs the heading is often not settled when the robot is within microns "
+    "of the goal. There the QP, whose CLF row the relaxation delta may give up at the "
+    "price m, lets the CLF grow while the robot passes close by the origin; phi = "
+    "atan2(y, x) then swings through a large angle, and the robot comes to rest inside "
+    "the parking radius with the heading it has when rho reaches the blend into braking "
+    "(docs/theory.md, section 4). It happens in continuous time too, with and without the "
+    "remedy (which only changes where the CLF aims while the robot is near a keep-out "
+    "ellipse), and more often the longer the sample period (the counts per timing are in "
+    "the findings). It is a property of the paper's QP at the goal, not of the obstacles. "
+    "The remedy's own job, no run held in front of an obstacle, is measured by *stuck* "
+    "and *reached*."
 )
 #: The issue's goal for the remedy: every run safe, at least this fraction parked.
 PARK_GOAL = 0.95
@@ -471,7 +472,8 @@ def paths_figure(example: dict[str, Any]) -> Figure:
 
 def parked_figure(cell_list: Sequence[dict[str, Any]]) -> Figure:
     """% parked per variant (bars) and obstacle count (groups), one panel per timing, with
-    the Clopper–Pearson intervals as error bars."""
+    the Clopper–Pearson intervals as error bars; % reached (the position without the
+    heading) as a black bar on top of each."""
     timings = list(dict.fromkeys((c["Ts"], c["delay_samples"]) for c in cell_list))
     timings.sort()
     counts = sorted({c["obstacles"] for c in cell_list})
@@ -481,7 +483,7 @@ def parked_figure(cell_list: Sequence[dict[str, Any]]) -> Figure:
     width = 0.8 / max(1, len(variants))
     for ax, (ts, d) in zip(axes, timings, strict=False):
         for j, v in enumerate(variants):
-            xs, ys, err = [], [], [[], []]
+            xs, ys, err, reached = [], [], [[], []], []
             for i, k in enumerate(counts):
                 c = next(
                     (
@@ -498,6 +500,7 @@ def parked_figure(cell_list: Sequence[dict[str, Any]]) -> Figure:
                 lo, hi = clopper_pearson(c["parked"], c["n"])
                 xs.append(i + (j - (len(variants) - 1) / 2) * width)
                 ys.append(100 * p)
+                reached.append(100 * c["reached"] / c["n"])
                 err[0].append(100 * (p - lo))
                 err[1].append(100 * (hi - p))
             if xs:
@@ -511,6 +514,7 @@ def parked_figure(cell_list: Sequence[dict[str, Any]]) -> Figure:
                     label=v,
                     error_kw={"elinewidth": 0.8, "ecolor": "0.3"},
                 )
+                ax.scatter(xs, reached, marker="_", s=120, color="black", zorder=3)
         ax.set_xticks(range(len(counts)), [_obstacles_label(k) for k in counts])
         ax.set_xlim(-0.5, len(counts) - 0.5)
         ax.set_xlabel("obstacles in the way")
@@ -518,7 +522,17 @@ def parked_figure(cell_list: Sequence[dict[str, Any]]) -> Figure:
         ax.set_ylim(0, 105)
         ax.grid(True, axis="y", alpha=0.3)
     axes[0].set_ylabel(f"parked (%), {100 * LEVEL:g} % interval")
-    axes[-1].legend(fontsize="x-small", loc="lower left")
+    handles, labels = axes[0].get_legend_handles_labels()
+    for ax in axes[1:]:  # every variant once, also those only in later panels
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    handles.append(Line2D([], [], color="black", marker="_", linestyle="none", markersize=12))
+    labels.append("reached (rho < threshold, any heading)")
+    fig.legend(
+        handles, labels, loc="outside lower center", ncols=min(5, len(labels)), fontsize="small"
+    )
     return fig
 
 
