@@ -29,9 +29,9 @@ def test_keyboard_interrupt_in_a_command_is_one_line_and_130(monkeypatch, capsys
 
 @pytest.mark.usefixtures("fmus")
 def test_sigint_stops_a_sweep_within_2_s_and_the_rerun_resumes(tmp_path):
-    out = tmp_path / "sweep"
+    out = tmp_path / "sweep"  # runs long enough (20 s each) to be caught in the middle
     command = [str(COSIM), "sweep", "--scenario", "example1", "--controller", "qp", "nominal"]
-    command += ["pmn", "--ts", "0.001", "0.002", "--stop-time", "8", "--jobs", "2"]
+    command += ["pmn", "--ts", "0.001", "0.002", "--stop-time", "20", "--jobs", "2"]
     command += ["--out", str(out)]
     proc = subprocess.Popen(
         command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
