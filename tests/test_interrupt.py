@@ -29,9 +29,11 @@ def test_keyboard_interrupt_in_a_command_is_one_line_and_130(monkeypatch, capsys
 
 @pytest.mark.usefixtures("fmus")
 def test_sigint_stops_a_sweep_within_2_s_and_the_rerun_resumes(tmp_path):
-    out = tmp_path / "sweep"  # runs long enough (20 s each) to be caught in the middle
+    out = tmp_path / "sweep"  # 12 short runs: short enough to stop at once, many enough to
+    # be caught in the middle
     command = [str(COSIM), "sweep", "--scenario", "example1", "--controller", "qp", "nominal"]
-    command += ["pmn", "--ts", "0.001", "0.002", "--stop-time", "20", "--jobs", "2"]
+    command += ["pmn", "--ts", "0.001", "0.002", "0.0025", "0.004", "--stop-time", "8"]
+    command += ["--jobs", "2"]
     command += ["--out", str(out)]
     proc = subprocess.Popen(
         command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
@@ -49,5 +51,5 @@ def test_sigint_stops_a_sweep_within_2_s_and_the_rerun_resumes(tmp_path):
     assert err.strip().splitlines()[-1] == "cosim sweep: interrupted"
     rerun = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
-    cached = int(re.search(r"6 runs \((\d+) cached\)", rerun.stdout).group(1))
-    assert 0 < cached < 6
+    cached = int(re.search(r"12 runs \((\d+) cached\)", rerun.stdout).group(1))
+    assert 0 < cached < 12
