@@ -28,12 +28,10 @@ def test_keyboard_interrupt_in_a_command_is_one_line_and_130(monkeypatch, capsys
 
 
 @pytest.mark.usefixtures("fmus")
-def test_sigint_stops_a_sweep_at_once_and_the_rerun_resumes(tmp_path):
-    out = tmp_path / "sweep"  # 12 short runs: short enough to stop at once, many enough to
-    # be caught in the middle
+def test_sigint_stops_a_sweep_within_2_s_and_the_rerun_resumes(tmp_path):
+    out = tmp_path / "sweep"
     command = [str(COSIM), "sweep", "--scenario", "example1", "--controller", "qp", "nominal"]
-    command += ["pmn", "--ts", "0.001", "0.002", "0.0025", "0.004", "--stop-time", "8"]
-    command += ["--jobs", "2"]
+    command += ["pmn", "--ts", "0.001", "0.002", "--stop-time", "8", "--jobs", "2"]
     command += ["--out", str(out)]
     proc = subprocess.Popen(
         command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
@@ -45,13 +43,11 @@ def test_sigint_stops_a_sweep_at_once_and_the_rerun_resumes(tmp_path):
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C: to the workers too
     sent = time.monotonic()
     _, err = proc.communicate(timeout=10.0)
-    # At once, not after the runs: 0.3 s alone on this machine, up to 2 s inside the full
-    # suite on 2 cores (its load); the bound only rules out waiting for the sweep.
-    assert time.monotonic() - sent < 5.0
+    assert time.monotonic() - sent < 2.0
     err = err.decode()
     assert proc.returncode == 130 and "Traceback" not in err
     assert err.strip().splitlines()[-1] == "cosim sweep: interrupted"
     rerun = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
-    cached = int(re.search(r"12 runs \((\d+) cached\)", rerun.stdout).group(1))
-    assert 0 < cached < 12
+    cached = int(re.search(r"6 runs \((\d+) cached\)", rerun.stdout).group(1))
+    assert 0 < cached < 6
