@@ -11,11 +11,16 @@ from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackL
 from scipy.integrate import solve_ivp
 
 from fmi_runtime.host import host_args, unpacked
-from fmu_controller.vocabulary import STATE_NAMES
+from fmu_controller.component import BOOLEAN_OUTPUTS, INTEGER_OUTPUTS, OUTPUT_NAMES
+from fmu_controller.params import EXAMPLE1
+from fmu_controller.vocabulary import MODE_INDEX, STATE_NAMES
 
 __all__ = ["host_args", "unpacked"]  # re-exported for the tests
 
 STATES = STATE_NAMES
+#: The controller FMU's Real and Boolean outputs (``component.OUTPUT_NAMES``).
+REALS = tuple(n for n in OUTPUT_NAMES if n not in BOOLEAN_OUTPUTS + INTEGER_OUTPUTS)
+BOOLEANS = BOOLEAN_OUTPUTS
 
 
 def value_refs(fmu: Path) -> dict[str, int]:
@@ -104,3 +109,52 @@ def reference(f, y0, stop: float, t_eval=None, method: str = "DOP853") -> np.nda
     """High-accuracy solution (rtol = atol = 1e-12); states at ``t_eval`` or the end."""
     sol = solve_ivp(f, (0.0, stop), y0, method=method, rtol=1e-12, atol=1e-12, t_eval=t_eval)
     return sol.y.T if t_eval is not None else sol.y[:, -1]
+
+
+class ControllerSlave:
+    """SafetyController.fmu through fmpy, initialized with the given parameters; the
+    outputs as a dict like ``SampledController.outputs``."""
+
+    def __init__(
+        self,
+        path,
+        params=EXAMPLE1,
+        mode="qp",
+        Ts=1e-3,
+        delay_samples=0,
+        log=None,
+        margin_mode=0,
+        predict_delay=False,
+        deadlock_mode=0,
+    ):
+        self.vr = value_refs(path)
+        self.log = log or Log()
+        self.fmu = instantiate(path, log=self.log)
+        self.fmu.setupExperiment(startTime=0.0)
+        public = params.as_public_dict() | {"Ts": Ts}
+        integers = {
+            "mode": MODE_INDEX[mode],
+            "delay_samples": delay_samples,
+            "margin_mode": margin_mode,
+            "deadlock_mode": deadlock_mode,
+            "n_obstacles": public["n_obstacles"],
+        }
+        self.fmu.setInteger([self.vr[n] for n in integers], list(integers.values()))
+        self.fmu.setBoolean([self.vr["predict_delay"]], [predict_delay])
+        reals = {n: v for n, v in public.items() if n != "n_obstacles"}
+        self.fmu.setReal([self.vr[n] for n in reals], list(reals.values()))
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def set_inputs(self, state) -> None:
+        self.fmu.setReal([self.vr[n] for n in STATE_NAMES], [float(s) for s in state])
+
+    def outputs(self) -> dict:
+        out = dict(zip(REALS, self.fmu.getReal([self.vr[n] for n in REALS]), strict=True))
+        out["active_set"] = self.fmu.getInteger([self.vr["active_set"]])[0]
+        values = self.fmu.getBoolean([self.vr[n] for n in BOOLEANS])
+        out.update((n, bool(b)) for n, b in zip(BOOLEANS, values, strict=True))
+        return out
+
+    def do_step(self, t: float, h: float) -> None:
+        self.fmu.doStep(t, h)

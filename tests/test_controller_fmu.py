@@ -8,19 +8,14 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-from fmu_helpers import Log, instantiate, value_refs
+from fmu_helpers import REALS, ControllerSlave, Log, instantiate, value_refs
 from helpers import random_states
 
 from fmu_controller.component import OUTPUT_NAMES, SampledController
 from fmu_controller.controllers import Controller
 from fmu_controller.params import EXAMPLE1, EXAMPLE2
-from fmu_controller.vocabulary import MODE_INDEX
 
 STATE = ("x", "y", "theta", "v", "omega")
-REALS = (
-    "u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack", "target_x", "target_y"
-)  # fmt: skip
-BOOLEANS = ("safe", "margin_ok", "feasible", "detour")
 
 
 @pytest.fixture(scope="module")
@@ -28,48 +23,8 @@ def controller_fmu(fmus):
     return fmus["SafetyController"]
 
 
-class Slave:
-    """The controller FMU through fmpy, initialized with given parameters."""
-
-    def __init__(
-        self,
-        path,
-        params=EXAMPLE1,
-        mode="qp",
-        Ts=1e-3,
-        delay_samples=0,
-        log=None,
-        margin_mode=0,
-        predict_delay=False,
-    ):
-        self.vr = value_refs(path)
-        self.log = log or Log()
-        self.fmu = instantiate(path, log=self.log)
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.setInteger(
-            [self.vr["mode"], self.vr["delay_samples"], self.vr["margin_mode"]],
-            [MODE_INDEX[mode], delay_samples, margin_mode],
-        )
-        self.fmu.setBoolean([self.vr["predict_delay"]], [predict_delay])
-        public = params.as_public_dict() | {"Ts": Ts}
-        reals = {n: v for n, v in public.items() if n != "n_obstacles"}
-        self.fmu.setInteger([self.vr["n_obstacles"]], [public["n_obstacles"]])
-        self.fmu.setReal([self.vr[n] for n in reals], list(reals.values()))
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def set_inputs(self, state):
-        self.fmu.setReal([self.vr[n] for n in STATE], [float(s) for s in state])
-
-    def outputs(self) -> dict:
-        out = dict(zip(REALS, self.fmu.getReal([self.vr[n] for n in REALS]), strict=True))
-        out["active_set"] = self.fmu.getInteger([self.vr["active_set"]])[0]
-        values = self.fmu.getBoolean([self.vr[n] for n in BOOLEANS])
-        out.update((n, bool(b)) for n, b in zip(BOOLEANS, values, strict=True))
-        return out
-
-    def do_step(self, t, h):
-        self.fmu.doStep(t, h)
+#: The controller FMU through fmpy (``fmu_helpers.ControllerSlave``).
+Slave = ControllerSlave
 
 
 def _rel(a: float, b: float) -> float:

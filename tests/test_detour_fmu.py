@@ -11,17 +11,13 @@ from collections import Counter
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmu_helpers import Log, instantiate, value_refs
+from fmu_helpers import BOOLEANS, REALS, ControllerSlave, Log, instantiate, value_refs
 
 from cosim.experiments.obstacles import ellipse_coefficients
 from fmu_controller.component import OUTPUT_NAMES, SampledController
 from fmu_controller.detour import DWELL, MAX_NEST, N_GUARDS, Supervisor
 from fmu_controller.params import COEFFICIENT_NAMES, ControllerParams
-from fmu_controller.vocabulary import MODE_INDEX, STATE_NAMES
 
-REALS = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack")
-REALS += ("target_x", "target_y")
-BOOLEANS = ("safe", "margin_ok", "feasible", "detour")
 #: Relative (to 1 + |value|) tolerance of the FMU against the Python component.
 TOL = 1e-9
 #: Substeps of the test's RK4 plant per communication step.
@@ -43,46 +39,11 @@ def keep_out(*ellipses: tuple[tuple[float, float], tuple[float, float]]) -> Cont
     )
 
 
-class DetourSlave:
-    """The controller FMU through fmpy (mode qp), with deadlock_mode and the component
-    parameters set before initialization."""
-
-    def __init__(
-        self,
-        path,
-        params: ControllerParams,
-        Ts: float,
-        delay_samples: int = 0,
-        margin_mode: int = 0,
-        predict_delay: bool = False,
-        deadlock_mode: int = 1,
-    ):
-        self.vr = value_refs(path)
-        self.log = Log()
-        self.fmu = instantiate(path, log=self.log)
-        self.fmu.setupExperiment(startTime=0.0)
-        names = ("mode", "delay_samples", "margin_mode", "deadlock_mode", "n_obstacles")
-        public = params.as_public_dict() | {"Ts": Ts}
-        values = (MODE_INDEX["qp"], delay_samples, margin_mode, deadlock_mode)
-        self.fmu.setInteger([self.vr[n] for n in names], [*values, public["n_obstacles"]])
-        self.fmu.setBoolean([self.vr["predict_delay"]], [predict_delay])
-        reals = {n: v for n, v in public.items() if n != "n_obstacles"}
-        self.fmu.setReal([self.vr[n] for n in reals], list(reals.values()))
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def set_inputs(self, state) -> None:
-        self.fmu.setReal([self.vr[n] for n in STATE_NAMES], [float(s) for s in state])
-
-    def outputs(self) -> dict:
-        out = dict(zip(REALS, self.fmu.getReal([self.vr[n] for n in REALS]), strict=True))
-        out["active_set"] = self.fmu.getInteger([self.vr["active_set"]])[0]
-        values = self.fmu.getBoolean([self.vr[n] for n in BOOLEANS])
-        out.update((n, bool(b)) for n, b in zip(BOOLEANS, values, strict=True))
-        return out
-
-    def do_step(self, t: float, h: float) -> None:
-        self.fmu.doStep(t, h)
+def DetourSlave(  # noqa: N802 - used like the class it returns
+    path, params: ControllerParams, Ts: float, deadlock_mode: int = 1, **component
+):
+    """The controller FMU (mode qp) with the remedy on unless told otherwise."""
+    return ControllerSlave(path, params, "qp", Ts, deadlock_mode=deadlock_mode, **component)
 
 
 def rk4(state, u: tuple[float, float], h: float) -> list[float]:
