@@ -265,3 +265,26 @@ def test_goal_next_to_an_ellipse_is_reached_with_the_remedy():
     )
     rho, min_h = _sampled_run(sc, 1)
     assert rho < 1e-3 and min_h > 0.0
+
+
+@pytest.mark.parametrize("bad", [2, -1, 0.5, True, "1"])
+def test_bad_deadlock_mode_is_refused_naming_it_and_the_range(bad):
+    """In a scenario file, the controller and the component (the FMU: test_detour_fmu)."""
+    from cosim.experiments.scenarios import scenario_from_dict
+
+    doc = load_scenario("blocked").as_document() | {"deadlock_mode": bad}
+    with pytest.raises(ValueError, match=r"mine\.toml: parameter deadlock_mode .* 0\.\.1, got"):
+        scenario_from_dict(doc, "mine.toml")
+    with pytest.raises(ValueError, match=r"parameter deadlock_mode .* 0\.\.1, got"):
+        Controller(EXAMPLE1, deadlock_mode=bad)
+    with pytest.raises(ValueError, match=r"parameter deadlock_mode .* 0\.\.1, got"):
+        SampledController(EXAMPLE1, deadlock_mode=bad)
+
+
+def test_bad_deadlock_mode_on_the_command_line_exits_2(capsys):
+    from cosim.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--scenario", "blocked", "--deadlock-mode", "2"])
+    assert exit_info.value.code == 2
+    assert "--deadlock-mode: invalid choice: 2" in capsys.readouterr().err
