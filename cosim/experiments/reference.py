@@ -467,9 +467,18 @@ def _guard_events(supervisor: Supervisor, switches: list[tuple[float, Target]]) 
     """solve_ivp event functions of the remedy's guards for the current target (terminal,
     falling: a guard fires where it reaches 0 from above)."""
 
+    last: dict[str, Any] = {"key": None, "values": ()}
+
+    def values(s: np.ndarray) -> tuple[float, ...]:
+        """All guards at s, computed once for the N_GUARDS event functions."""
+        key = (id(switches[-1][1]), s.tobytes())
+        if key != last["key"]:
+            last["key"], last["values"] = key, supervisor.guards(switches[-1][1], s)
+        return last["values"]
+
     def make(k: int):
         def guard(t: float, s: np.ndarray) -> float:
-            return supervisor.guards(switches[-1][1], s)[k]
+            return values(s)[k]
 
         guard.terminal = True
         guard.direction = -1
