@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import control
 import numpy as np
 
 
@@ -16,6 +15,8 @@ def lyapunov_P(lam: float, k_rho: float, k_alpha: float) -> np.ndarray:
 
     ``control.lyap(M, Q)`` solves M X + X M^T + Q = 0, so M = A^T gives A^T P + P A = -I.
     """
+    import control  # python-control pulls in scipy.signal (~1 s): only where it is used
+
     A = output_injection_A(lam, k_rho, k_alpha)
     P = control.lyap(A.T, np.eye(2))
     return (P + P.T) / 2.0
