@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+# The package imports python-control (with scipy.signal, ~1 s) only where it is used: import
+# it once here, so that no timed Hypothesis example pays for the first import.
+import control  # noqa: F401
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
