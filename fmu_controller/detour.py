@@ -24,7 +24,7 @@ what rules out Zeno behaviour). An ellipse is a
 keep-out ellipse if its Hessian is positive definite and h < 0 at its center; other
 quadratic obstacles (half-planes, parabolas, keep-in ellipses) are not planned around.
 The geometry (normalized coordinates, h along a segment) is ``symbolic.frame_expressions``
-and ``symbolic.segment_expressions``, generated into both kernels; ``fmu/model.c`` is the
+and ``symbolic.segment_expressions``, generated into both kernels; ``fmu/detour.c`` is the
 C twin of this module.
 """
 

@@ -1,5 +1,5 @@
 """The deadlock remedy (deadlock_mode = 1, ``fmu_controller.detour``) in SafetyController.fmu
-(``fmu/model.c``) against the Python component, step by step on closed-loop runs past
+(``fmu/detour.c``) against the Python component, step by step on closed-loop runs past
 keep-out ellipses; its discrete state in the FMU state; its parameter range; and the new
 outputs with the remedy off."""
 

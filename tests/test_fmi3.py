@@ -1,4 +1,4 @@
-"""The FMI 3.0 controller (``build/fmus/fmi3/SafetyController.fmu``): the same model.c
+"""The FMI 3.0 controller (``build/fmus/fmi3/SafetyController.fmu``): the same C files
 through the runtime's FMI 3 API layer (fmi_runtime/c/fmi3Functions.c), in fmpy and in our
 master (``cosim.engine.master.FMI3Slave``); random call sequences in ``fmi3_worker.py``."""
 

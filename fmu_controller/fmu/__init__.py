@@ -3,8 +3,10 @@
 The variable list below is the FMU's interface (docs/controller-fmu.md). The parameter
 start values and ranges come from ``ControllerParams`` (one definition, also used by
 the Python component); ``params.c`` is generated from them at build time, ``kernel.c``
-by ``fmu_controller.kernel_codegen`` from ``symbolic.py``, and ``model.c`` holds the timing,
-the modes and the QP closed form.
+by ``fmu_controller.kernel_codegen`` from ``symbolic.py``; the hand-written C files
+(``SOURCES``, one per part of the Python twin, listed in ``controller.h``) hold the FMI
+hooks and the timing (``model.c``), the modes, the QPs, the margin, the predictor and the
+deadlock remedy, and the state type (``controller_state.h``).
 """
 
 from __future__ import annotations
@@ -18,14 +20,12 @@ from pathlib import Path
 from fmi_runtime.build import build_fmu
 from fmi_runtime.description import ModelSpec, Variable
 from fmu_controller.component import DIAGNOSTIC_NAMES
-from fmu_controller.fmu.params_c import params_header, params_source
+from fmu_controller.fmu.params_c import params_header, params_source, state_config
 from fmu_controller.params import (
     COMPONENT_BOUNDS,
     COMPONENT_DEFAULTS,
     EPS_DESCRIPTION,
     EXAMPLE1,
-    MAX_DELAY_SAMPLES,
-    MAX_OBSTACLES,
     N_OBSTACLES_BOUNDS,
     PREDICT_DELAY_DESCRIPTION,
     RANGES,
@@ -39,6 +39,22 @@ HERE = Path(__file__).resolve().parent
 #: Where the generated C sources of the controller live (``cosim codegen``).
 GENERATED_DIR = HERE / "generated"
 MODEL_IDENTIFIER = "SafetyController"
+#: The hand-written C sources and headers of the controller (in this folder), shipped in the
+#: FMU's ``sources/``: ``controller.h`` says which file is the twin of which Python module.
+SOURCES = (
+    "model.c",
+    "controllers.c",
+    "qp.c",
+    "multi_qp.c",
+    "margin.c",
+    "predictor.c",
+    "detour.c",
+    "special.c",
+    "qp_solver.c",
+    "controller.h",
+    "controller_state.h",
+    "qp_solver.h",
+)
 _UNITS = {
     "k_rho": "1/s",
     "k_alpha": "1/s",
@@ -199,38 +215,11 @@ def _controller_parameter(name: str, start: float | int) -> Variable:
     )
 
 
-USER_DATA = f"""
-#define HAS_MODEL_USER_DATA 1
-#define MAX_DELAY_SAMPLES {MAX_DELAY_SAMPLES}
-/* The discrete state of the deadlock remedy (fmu_controller.detour.Target). */
-typedef struct {{
-    int detour;               /* 1: a waypoint, 0: the goal (the origin, theta = 0) */
-    int forward;              /* the waypoint is approached driving forwards (mirrored) */
-    int obstacle;             /* index of the keep-out ellipse gone around, -1 none */
-    double x, y, theta;       /* the target pose */
-    double since;             /* time of the last switch (-inf: none yet) */
-    int sides[{MAX_OBSTACLES}];          /* side each obstacle is passed on: +1, -1, 0 not chosen */
-}} DetourTarget;
-typedef struct {{
-    double P[3];              /* Lyapunov matrix (p11, p12, p22) */
-    int nextSample;           /* index k of the next sample instant */
-    int newest, nHeld;        /* ring of the last d + 1 committed samples */
-    double held[2 * (MAX_DELAY_SAMPLES + 1)];
-    double pending[2];        /* u_k evaluated at a due communication point */
-    int pendingValid;
-    double last[7];           /* h, B, V, delta1, delta2, margin_nu, cbf_slack of the last sample */
-    int lastActiveSet, lastSafe, wasUnsafe, lastMarginOk, marginFailed, lastFeasible, wasRelaxed;
-    DetourTarget target;      /* the remedy's target after the last sample (committed) */
-    DetourTarget pendingTarget; /* its value at a due communication point */
-}} ModelUserData;
-"""
-
-
 def controller_spec(
     defaults: ControllerParams = EXAMPLE1,
     component_starts: Mapping[str, float | int | bool] = COMPONENT_DEFAULTS,
 ) -> ModelSpec:
-    """The controller FMU: hand-written ``model.c``, ``special.c``; the sympy kernel and
+    """The controller FMU: the hand-written ``SOURCES``; the sympy kernel and
     ``params.c``/``params.h`` generated (``GENERATED_DIR``). The parameters start at
     ``defaults`` and ``component_starts`` (as in :func:`variables`)."""
     return ModelSpec(
@@ -239,10 +228,7 @@ def controller_spec(
         "CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold",
         variables=variables(defaults, component_starts),
         sources={
-            "model.c": (HERE / "model.c").read_text(),
-            "special.c": (HERE / "special.c").read_text(),
-            "qp_solver.c": (HERE / "qp_solver.c").read_text(),
-            "qp_solver.h": (HERE / "qp_solver.h").read_text(),
+            **{name: (HERE / name).read_text() for name in SOURCES},
             "kernel.c": (GENERATED_DIR / "kernel.c").read_text(),
             "kernel.h": (GENERATED_DIR / "kernel.h").read_text(),
         },
@@ -252,7 +238,7 @@ def controller_spec(
         },
         model_exchange=False,
         custom_do_step=True,
-        extra_config=USER_DATA,
+        extra_config=state_config(),
         default_experiment={
             "startTime": "0",
             "stopTime": "20",

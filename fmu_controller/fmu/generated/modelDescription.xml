@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="SafetyController"
-  guid="{f38e713f-d406-c2b7-a9dc-08945826bafe}"
+  guid="{4c53a8a1-9090-bbd8-6f82-a399b3b6eaa3}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat"
@@ -12,9 +12,15 @@
     <SourceFiles>
       <File name="fmi2Functions.c"/>
       <File name="variables.c"/>
+      <File name="controllers.c"/>
+      <File name="detour.c"/>
       <File name="kernel.c"/>
+      <File name="margin.c"/>
       <File name="model.c"/>
+      <File name="multi_qp.c"/>
       <File name="params.c"/>
+      <File name="predictor.c"/>
+      <File name="qp.c"/>
       <File name="qp_solver.c"/>
       <File name="special.c"/>
     </SourceFiles>

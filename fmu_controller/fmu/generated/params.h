@@ -12,7 +12,6 @@
 #define MARGIN_GROWTH 1.5 /* controllers.MARGIN_GROWTH */
 #define MARGIN_CERTIFY_RTOL 1e-12 /* controllers.MARGIN_CERTIFY_RTOL */
 #define FEAS_TOL 1e-12 /* qp.FEAS_TOL */
-#define MAX_OBSTACLES 8 /* params.MAX_OBSTACLES */
 #define ACTIVE_CBF_BIT 2 /* multi_qp.ACTIVE_CBF_BIT */
 #define RELAXATION_MARGIN 1e-09 /* multi_qp.RELAXATION_MARGIN */
 #define ACTIVE_LIMIT_U1 512 /* multi_qp.ACTIVE_LIMIT_U1 */

@@ -6,9 +6,15 @@
       <SourceFile name="fmi2Functions.c"/>
       <SourceFile name="fmi3Functions.c"/>
       <SourceFile name="variables.c"/>
+      <SourceFile name="controllers.c"/>
+      <SourceFile name="detour.c"/>
       <SourceFile name="kernel.c"/>
+      <SourceFile name="margin.c"/>
       <SourceFile name="model.c"/>
+      <SourceFile name="multi_qp.c"/>
       <SourceFile name="params.c"/>
+      <SourceFile name="predictor.c"/>
+      <SourceFile name="qp.c"/>
       <SourceFile name="qp_solver.c"/>
       <SourceFile name="special.c"/>
     </SourceFileSet>

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{1e70f69e-ab86-c3ba-dc84-6d5c69789a78}"
+#define MODEL_GUID "{4ef7b98d-e3ed-f4ae-cb06-2a806966faba}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5
@@ -105,30 +105,9 @@
 #define VR_h8_cxy 79 /* Real h8_cxy */
 #define VR_h8_cyy 80 /* Real h8_cyy */
 
-
 #define HAS_MODEL_USER_DATA 1
-#define MAX_DELAY_SAMPLES 1000
-/* The discrete state of the deadlock remedy (fmu_controller.detour.Target). */
-typedef struct {
-    int detour;               /* 1: a waypoint, 0: the goal (the origin, theta = 0) */
-    int forward;              /* the waypoint is approached driving forwards (mirrored) */
-    int obstacle;             /* index of the keep-out ellipse gone around, -1 none */
-    double x, y, theta;       /* the target pose */
-    double since;             /* time of the last switch (-inf: none yet) */
-    int sides[8];          /* side each obstacle is passed on: +1, -1, 0 not chosen */
-} DetourTarget;
-typedef struct {
-    double P[3];              /* Lyapunov matrix (p11, p12, p22) */
-    int nextSample;           /* index k of the next sample instant */
-    int newest, nHeld;        /* ring of the last d + 1 committed samples */
-    double held[2 * (MAX_DELAY_SAMPLES + 1)];
-    double pending[2];        /* u_k evaluated at a due communication point */
-    int pendingValid;
-    double last[7];           /* h, B, V, delta1, delta2, margin_nu, cbf_slack of the last sample */
-    int lastActiveSet, lastSafe, wasUnsafe, lastMarginOk, marginFailed, lastFeasible, wasRelaxed;
-    DetourTarget target;      /* the remedy's target after the last sample (committed) */
-    DetourTarget pendingTarget; /* its value at a due communication point */
-} ModelUserData;
-
+#define MAX_DELAY_SAMPLES 1000 /* params.MAX_DELAY_SAMPLES */
+#define MAX_OBSTACLES 8 /* params.MAX_OBSTACLES */
+#include "controller_state.h" /* ModelUserData, DetourTarget */
 
 #endif

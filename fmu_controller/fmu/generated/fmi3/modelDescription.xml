@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="SafetyController"
-  instantiationToken="{1e70f69e-ab86-c3ba-dc84-6d5c69789a78}"
+  instantiationToken="{4ef7b98d-e3ed-f4ae-cb06-2a806966faba}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat">
