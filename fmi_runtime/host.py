@@ -2,7 +2,8 @@
 
 Used by the tests (FMUs load and run in a non-Python host, closed loop equals the Python
 master) and by the benchmarks (the cost of a step without Python). ``build_c_host``
-compiles it with the FMI headers fmpy ships; ``host_args`` gives an FMU's
+compiles it, with the FMU loader it shares with the native batch engine
+(``host/fmu_loader.c``), against the FMI headers fmpy ships; ``host_args`` gives an FMU's
 ``SO GUID RESOURCE_URI`` arguments.
 """
 
@@ -17,6 +18,9 @@ import fmpy
 from fmpy import extract, read_model_description
 
 SOURCE = Path(__file__).parent / "host" / "fmu_host.c"
+#: The FMU loader (dlopen + dlsym of the FMI functions), also compiled into the native batch
+#: master of ``cosim.engine.native``.
+LOADER = SOURCE.with_name("fmu_loader.c")
 
 
 @cache
@@ -38,6 +42,7 @@ def build_c_host(directory: Path) -> Path:
     """Compile the C host into ``directory``; returns the executable."""
     exe = Path(directory) / "fmu_host"
     include = Path(fmpy.__file__).parent / "c-code"
-    command = ["gcc", "-O2", "-Wall", "-Werror", "-o", str(exe), str(SOURCE), f"-I{include}"]
+    command = ["gcc", "-O2", "-Wall", "-Werror", "-o", str(exe), str(SOURCE), str(LOADER)]
+    command += [f"-I{include}", f"-I{LOADER.parent}"]
     subprocess.run([*command, "-ldl", "-lm"], check=True)
     return exe

@@ -5,7 +5,9 @@
  * / Enter- and ExitInitializationMode / DoStep / GetReal / Terminate with a
  * logger on stderr, and prints CSV on stdout.
  *
- * Build:  gcc -O2 -o fmu_host fmu_host.c -ldl -lm  (-I<dir with fmi2Functions.h>)
+ * Build:  gcc -O2 -o fmu_host fmu_host.c fmu_loader.c -ldl -lm  (-I<dir with fmi2Functions.h>)
+ * (fmu_loader.c, the dlopen + dlsym of the FMI functions, is shared with the native batch
+ * master cosim/engine/native/batch_master.c.)
  *
  * Usage:
  *   fmu_host --plant SO GUID RESOURCE_URI [--controller SO GUID RESOURCE_URI]
@@ -33,7 +35,6 @@
  * Exit status: 0 on success, 2 if a call failed (details on stderr), 1 on
  * usage errors.
  */
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -41,22 +42,13 @@
 #include <time.h>
 
 #include "fmi2Functions.h"
+#include "fmu_loader.h"
 
 #define MAX_ITEMS 128
 
 typedef struct {
-    void *lib;
+    FmuFunctions fn; /* the binary's FMI functions (fmu_loader.h) */
     fmi2Component c;
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *freeInstance;
-    fmi2SetupExperimentTYPE *setupExperiment;
-    fmi2EnterInitializationModeTYPE *enterInit;
-    fmi2ExitInitializationModeTYPE *exitInit;
-    fmi2TerminateTYPE *terminate;
-    fmi2DoStepTYPE *doStep;
-    fmi2GetRealTYPE *getReal;
-    fmi2SetRealTYPE *setReal;
-    fmi2SetIntegerTYPE *setInteger;
 } Fmu;
 
 typedef struct { fmi2ValueReference vr; double value; int integer; } Assignment;
@@ -78,31 +70,12 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2St
 
 static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
-static void *symbol(void *lib, const char *name) {
-    void *p = dlsym(lib, name);
-    if (!p) {
-        fprintf(stderr, "fmu_host: missing symbol %s\n", name);
-        exit(2);
-    }
-    return p;
-}
-
 static void load(Fmu *f, const char *so) {
-    f->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
-    if (!f->lib) {
-        fprintf(stderr, "fmu_host: cannot load %s: %s\n", so, dlerror());
+    char err[1024];
+    if (fmu_load(&f->fn, so, err, sizeof err) != 0) {
+        fprintf(stderr, "fmu_host: %s\n", err);
         exit(2);
     }
-    f->instantiate = (fmi2InstantiateTYPE *)symbol(f->lib, "fmi2Instantiate");
-    f->freeInstance = (fmi2FreeInstanceTYPE *)symbol(f->lib, "fmi2FreeInstance");
-    f->setupExperiment = (fmi2SetupExperimentTYPE *)symbol(f->lib, "fmi2SetupExperiment");
-    f->enterInit = (fmi2EnterInitializationModeTYPE *)symbol(f->lib, "fmi2EnterInitializationMode");
-    f->exitInit = (fmi2ExitInitializationModeTYPE *)symbol(f->lib, "fmi2ExitInitializationMode");
-    f->terminate = (fmi2TerminateTYPE *)symbol(f->lib, "fmi2Terminate");
-    f->doStep = (fmi2DoStepTYPE *)symbol(f->lib, "fmi2DoStep");
-    f->getReal = (fmi2GetRealTYPE *)symbol(f->lib, "fmi2GetReal");
-    f->setReal = (fmi2SetRealTYPE *)symbol(f->lib, "fmi2SetReal");
-    f->setInteger = (fmi2SetIntegerTYPE *)symbol(f->lib, "fmi2SetInteger");
 }
 
 static void check(fmi2Status status, const char *what) {
@@ -115,31 +88,31 @@ static void check(fmi2Status status, const char *what) {
 static void setAll(Fmu *f, const Assignment *a, int n, const char *what) {
     for (int k = 0; k < n; k++) {
         const fmi2Integer i = (fmi2Integer)a[k].value;
-        check(a[k].integer ? f->setInteger(f->c, &a[k].vr, 1, &i)
-                           : f->setReal(f->c, &a[k].vr, 1, &a[k].value), what);
+        check(a[k].integer ? f->fn.setInteger(f->c, &a[k].vr, 1, &i)
+                           : f->fn.setReal(f->c, &a[k].vr, 1, &a[k].value), what);
     }
 }
 
 static void start(Fmu *f, const char *name, const char *guid, const char *resources,
                   const Assignment *sets, int nsets) {
-    f->c = f->instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False,
-                          fmi2False);
+    f->c = f->fn.instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False,
+                             fmi2False);
     if (!f->c) {
         fprintf(stderr, "fmu_host: fmi2Instantiate returned NULL for %s\n", name);
         exit(2);
     }
-    check(f->setupExperiment(f->c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
+    check(f->fn.setupExperiment(f->c, fmi2False, 0.0, 0.0, fmi2False, 0.0), "fmi2SetupExperiment");
     setAll(f, sets, nsets, "fmi2SetReal (start values)");
-    check(f->enterInit(f->c), "fmi2EnterInitializationMode");
-    check(f->exitInit(f->c), "fmi2ExitInitializationMode");
+    check(f->fn.enterInit(f->c), "fmi2EnterInitializationMode");
+    check(f->fn.exitInit(f->c), "fmi2ExitInitializationMode");
 }
 
 /* Copy each link's source Real of `from` into its target of `to`. */
 static void transfer(Fmu *from, Fmu *to, const Link *links, int n) {
     for (int k = 0; k < n; k++) {
         double value;
-        check(from->getReal(from->c, &links[k].from, 1, &value), "fmi2GetReal (link)");
-        check(to->setReal(to->c, &links[k].to, 1, &value), "fmi2SetReal (link)");
+        check(from->fn.getReal(from->c, &links[k].from, 1, &value), "fmi2GetReal (link)");
+        check(to->fn.setReal(to->c, &links[k].to, 1, &value), "fmi2SetReal (link)");
     }
 }
 
@@ -148,11 +121,11 @@ static void printRow(double t, Fmu *p, const Column *out, int nout, Fmu *c, cons
     double value;
     printf("%.17g", t);
     for (int k = 0; k < nout; k++) {
-        check(p->getReal(p->c, &out[k].vr, 1, &value), "fmi2GetReal (output)");
+        check(p->fn.getReal(p->c, &out[k].vr, 1, &value), "fmi2GetReal (output)");
         printf(",%.17g", value);
     }
     for (int k = 0; k < ncout; k++) {
-        check(c->getReal(c->c, &cout[k].vr, 1, &value), "fmi2GetReal (controller output)");
+        check(c->fn.getReal(c->c, &cout[k].vr, 1, &value), "fmi2GetReal (controller output)");
         printf(",%.17g", value);
     }
     printf("\n");
@@ -251,13 +224,14 @@ int main(int argc, char **argv) {
             if (cso) {
                 transfer(&plant, &controller, p2c, np2c);
                 transfer(&controller, &plant, c2p, nc2p);
-                check(controller.doStep(controller.c, t, h, fmi2True), "fmi2DoStep (controller)");
+                check(controller.fn.doStep(controller.c, t, h, fmi2True),
+                      "fmi2DoStep (controller)");
                 csamples[n] = now() - t0;
                 t0 = now();
             }
             setAll(&plant, inputs, ninputs, "fmi2SetReal (input)");
-            check(plant.doStep(plant.c, t, h, fmi2True), "fmi2DoStep");
-            check(plant.getReal(plant.c, ovr, (size_t)nout, ovalue), "fmi2GetReal");
+            check(plant.fn.doStep(plant.c, t, h, fmi2True), "fmi2DoStep");
+            check(plant.fn.getReal(plant.c, ovr, (size_t)nout, ovalue), "fmi2GetReal");
             samples[n] = now() - t0;
             t += h;
         }
@@ -285,19 +259,20 @@ int main(int argc, char **argv) {
             if (cso) {
                 transfer(&plant, &controller, p2c, np2c);
                 transfer(&controller, &plant, c2p, nc2p);
-                check(controller.doStep(controller.c, t, h, fmi2True), "fmi2DoStep (controller)");
+                check(controller.fn.doStep(controller.c, t, h, fmi2True),
+                      "fmi2DoStep (controller)");
             }
-            check(plant.doStep(plant.c, t, h, fmi2True), "fmi2DoStep (plant)");
+            check(plant.fn.doStep(plant.c, t, h, fmi2True), "fmi2DoStep (plant)");
             if ((n + 1) % every == 0 || n + 1 == steps)
                 printRow((n + 1) * h, &plant, out, nout, &controller, cout, cso ? ncout : 0);
         }
     }
 
-    check(plant.terminate(plant.c), "fmi2Terminate");
-    plant.freeInstance(plant.c);
+    check(plant.fn.terminate(plant.c), "fmi2Terminate");
+    plant.fn.freeInstance(plant.c);
     if (cso) {
-        check(controller.terminate(controller.c), "fmi2Terminate (controller)");
-        controller.freeInstance(controller.c);
+        check(controller.fn.terminate(controller.c), "fmi2Terminate (controller)");
+        controller.fn.freeInstance(controller.c);
     }
     return 0;
 }

@@ -1,7 +1,8 @@
 /*
  * batch_master.c -- the co-simulation master of cosim.engine.master in C, for many runs.
  *
- * Loads the binaries of two FMI 2.0 Co-Simulation FMUs with dlopen (nb_open), and runs
+ * Loads the binaries of two FMI 2.0 Co-Simulation FMUs (nb_open, with the loader
+ * fmi_runtime/host/fmu_loader.c it shares with the C host), and runs
  * closed loops of a controller against a plant (nb_run): instantiate, set the values
  * before initialization, initialize, step on the fixed grid t_n = t0 + n h with the
  * coupling order and the transport latency of the Python master, record the requested
@@ -29,30 +30,19 @@
  * time and the status. The FMU's log messages (the logger callback, formatted with
  * vsnprintf) are kept per FMU, the newest NB_LOG_KEEP of them.
  */
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmu_loader.h"
 
 #define NB_LOG_KEEP 8
 #define NB_LOG_LEN 512
 
 typedef struct {
-    void *lib;
-    fmi2InstantiateTYPE *instantiate;
-    fmi2FreeInstanceTYPE *freeInstance;
-    fmi2SetupExperimentTYPE *setupExperiment;
-    fmi2EnterInitializationModeTYPE *enterInit;
-    fmi2ExitInitializationModeTYPE *exitInit;
-    fmi2TerminateTYPE *terminate;
-    fmi2DoStepTYPE *doStep;
-    fmi2GetRealTYPE *getReal;
-    fmi2SetRealTYPE *setReal;
-    fmi2SetIntegerTYPE *setInteger;
-    fmi2SetBooleanTYPE *setBoolean;
+    FmuFunctions fn; /* the binary's FMI functions (fmi_runtime/host/fmu_loader.h) */
     fmi2Component c;
     fmi2CallbackFunctions callbacks;
     long warnings;
@@ -117,44 +107,14 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2St
     f->n_log++;
 }
 
-static void *symbol(nb_fmu *f, const char *name, const char *so, char *err, int errlen, int *ok) {
-    void *p = dlsym(f->lib, name);
-    if (!p && *ok) {
-        snprintf(err, (size_t)errlen, "missing symbol %s in %s", name, so);
-        *ok = 0;
-    }
-    return p;
-}
-
 /* Load an FMU binary; NULL with a message in err (naming the file, or the symbol). */
 nb_fmu *nb_open(const char *so, char *err, int errlen) {
-    int ok = 1;
     nb_fmu *f = (nb_fmu *)calloc(1, sizeof(nb_fmu));
     if (!f) {
         snprintf(err, (size_t)errlen, "out of memory loading %s", so);
         return NULL;
     }
-    f->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
-    if (!f->lib) {
-        snprintf(err, (size_t)errlen, "cannot load %s: %s", so, dlerror());
-        free(f);
-        return NULL;
-    }
-#define SYM(field, type, name) f->field = (type *)symbol(f, name, so, err, errlen, &ok)
-    SYM(instantiate, fmi2InstantiateTYPE, "fmi2Instantiate");
-    SYM(freeInstance, fmi2FreeInstanceTYPE, "fmi2FreeInstance");
-    SYM(setupExperiment, fmi2SetupExperimentTYPE, "fmi2SetupExperiment");
-    SYM(enterInit, fmi2EnterInitializationModeTYPE, "fmi2EnterInitializationMode");
-    SYM(exitInit, fmi2ExitInitializationModeTYPE, "fmi2ExitInitializationMode");
-    SYM(terminate, fmi2TerminateTYPE, "fmi2Terminate");
-    SYM(doStep, fmi2DoStepTYPE, "fmi2DoStep");
-    SYM(getReal, fmi2GetRealTYPE, "fmi2GetReal");
-    SYM(setReal, fmi2SetRealTYPE, "fmi2SetReal");
-    SYM(setInteger, fmi2SetIntegerTYPE, "fmi2SetInteger");
-    SYM(setBoolean, fmi2SetBooleanTYPE, "fmi2SetBoolean");
-#undef SYM
-    if (!ok) {
-        dlclose(f->lib);
+    if (fmu_load(&f->fn, so, err, (size_t)errlen) != 0) {
         free(f);
         return NULL;
     }
@@ -167,7 +127,7 @@ nb_fmu *nb_open(const char *so, char *err, int errlen) {
 
 void nb_close(nb_fmu *f) {
     if (!f) return;
-    dlclose(f->lib);
+    fmu_unload(&f->fn);
     free(f);
 }
 
@@ -198,8 +158,8 @@ static int failed(nb_fmu *f, fmi2Status s, int who, const char *function, double
 static int instantiate(nb_fmu *f, const nb_side *side, int who, nb_outcome *o) {
     f->warnings = 0;
     f->n_log = 0;
-    f->c = f->instantiate(side->instance_name, fmi2CoSimulation, side->guid, side->resource_uri,
-                          &f->callbacks, fmi2False, fmi2False);
+    f->c = f->fn.instantiate(side->instance_name, fmi2CoSimulation, side->guid,
+                             side->resource_uri, &f->callbacks, fmi2False, fmi2False);
     if (!f->c) {
         o->failed = 1;
         o->who = who;
@@ -212,7 +172,7 @@ static int instantiate(nb_fmu *f, const nb_side *side, int who, nb_outcome *o) {
 
 static int initialize(nb_fmu *f, const nb_side *side, int who, double t0, nb_outcome *o) {
     static const char *setters[] = {"fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean"};
-    if (failed(f, f->setupExperiment(f->c, fmi2False, 0.0, t0, fmi2False, 0.0), who,
+    if (failed(f, f->fn.setupExperiment(f->c, fmi2False, 0.0, t0, fmi2False, 0.0), who,
                "fmi2SetupExperiment", t0, o))
         return 1;
     for (int k = 0; k < side->n_set; k++) {
@@ -220,35 +180,35 @@ static int initialize(nb_fmu *f, const nb_side *side, int who, double t0, nb_out
         fmi2Status s;
         if (side->set_type[k] == 0) {
             fmi2Real value = side->set_value[k];
-            s = f->setReal(f->c, &vr, 1, &value);
+            s = f->fn.setReal(f->c, &vr, 1, &value);
         } else if (side->set_type[k] == 1) {
             fmi2Integer value = (fmi2Integer)side->set_value[k];
-            s = f->setInteger(f->c, &vr, 1, &value);
+            s = f->fn.setInteger(f->c, &vr, 1, &value);
         } else {
             fmi2Boolean value = side->set_value[k] != 0.0;
-            s = f->setBoolean(f->c, &vr, 1, &value);
+            s = f->fn.setBoolean(f->c, &vr, 1, &value);
         }
         if (failed(f, s, who, setters[side->set_type[k]], t0, o)) {
             o->set_index = k;
             return 1;
         }
     }
-    if (failed(f, f->enterInit(f->c), who, "fmi2EnterInitializationMode", t0, o)) return 1;
-    return failed(f, f->exitInit(f->c), who, "fmi2ExitInitializationMode", t0, o);
+    if (failed(f, f->fn.enterInit(f->c), who, "fmi2EnterInitializationMode", t0, o)) return 1;
+    return failed(f, f->fn.exitInit(f->c), who, "fmi2ExitInitializationMode", t0, o);
 }
 
 static int record(nb_fmu *f, const nb_side *side, int who, long n, double t, nb_outcome *o) {
     if (!side->n_rec) return 0;
-    return failed(f, f->getReal(f->c, side->rec_vr, (size_t)side->n_rec,
-                                side->rec + n * side->n_rec),
+    return failed(f, f->fn.getReal(f->c, side->rec_vr, (size_t)side->n_rec,
+                                   side->rec + n * side->n_rec),
                   who, "fmi2GetReal", t, o);
 }
 
 static int read_controller(nb_fmu *ctl, const nb_spec *sp, long n, double t, double *u,
                            nb_outcome *o) {
     if (sp->n_c2p &&
-        failed(ctl, ctl->getReal(ctl->c, sp->c_out, (size_t)sp->n_c2p, u), 0, "fmi2GetReal", t,
-               o))
+        failed(ctl, ctl->fn.getReal(ctl->c, sp->c_out, (size_t)sp->n_c2p, u), 0, "fmi2GetReal",
+               t, o))
         return 1;
     return record(ctl, &sp->controller, 0, n, t, o);
 }
@@ -256,8 +216,8 @@ static int read_controller(nb_fmu *ctl, const nb_spec *sp, long n, double t, dou
 static int set_controller(nb_fmu *ctl, const nb_spec *sp, double t, const double *y,
                           nb_outcome *o) {
     return sp->n_p2c &&
-           failed(ctl, ctl->setReal(ctl->c, sp->c_in, (size_t)sp->n_p2c, y), 0, "fmi2SetReal", t,
-                  o);
+           failed(ctl, ctl->fn.setReal(ctl->c, sp->c_in, (size_t)sp->n_p2c, y), 0, "fmi2SetReal",
+                  t, o);
 }
 
 /* t_n of the clock (cosim/engine/master.py, Timing.time). */
@@ -277,7 +237,7 @@ static int loop(nb_fmu *ctl, nb_fmu *plt, const nb_spec *sp, double *y, double *
         const double *applied = n >= lat ? fifo + ((n - lat) % slots) * sp->n_c2p : zeros;
         const double t_applied = time_at(sp, n >= lat ? n - lat : 0);
         if (sp->n_p2c &&
-            failed(plt, plt->getReal(plt->c, sp->p_out, (size_t)sp->n_p2c, y), 1, "fmi2GetReal",
+            failed(plt, plt->fn.getReal(plt->c, sp->p_out, (size_t)sp->n_p2c, y), 1, "fmi2GetReal",
                    t, o))
             return 1;
         if (sp->coupling == 1 && n > 0) {
@@ -286,15 +246,15 @@ static int loop(nb_fmu *ctl, nb_fmu *plt, const nb_spec *sp, double *y, double *
             return 1;
         }
         if (sp->n_c2p &&
-            failed(plt, plt->setReal(plt->c, sp->p_in, (size_t)sp->n_c2p, applied), 1,
+            failed(plt, plt->fn.setReal(plt->c, sp->p_in, (size_t)sp->n_c2p, applied), 1,
                    "fmi2SetReal", t_applied, o))
             return 1;
         if (record(plt, &sp->plant, 1, n, t, o)) return 1;
         o->rows = n + 1;
         if (n < sp->n_steps) {
-            if (failed(ctl, ctl->doStep(ctl->c, t, step, fmi2True), 0, "fmi2DoStep", t, o))
+            if (failed(ctl, ctl->fn.doStep(ctl->c, t, step, fmi2True), 0, "fmi2DoStep", t, o))
                 return 1;
-            if (failed(plt, plt->doStep(plt->c, t, step, fmi2True), 1, "fmi2DoStep", t, o))
+            if (failed(plt, plt->fn.doStep(plt->c, t, step, fmi2True), 1, "fmi2DoStep", t, o))
                 return 1;
         }
     }
@@ -303,8 +263,8 @@ static int loop(nb_fmu *ctl, nb_fmu *plt, const nb_spec *sp, double *y, double *
 
 static void release(nb_fmu *f, int terminate) {
     if (!f->c) return;
-    if (terminate) f->terminate(f->c); /* its status does not change the result */
-    f->freeInstance(f->c);
+    if (terminate) f->fn.terminate(f->c); /* its status does not change the result */
+    f->fn.freeInstance(f->c);
     f->c = NULL;
 }
 
