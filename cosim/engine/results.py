@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from fmpy.util import read_csv as _fmpy_read_csv
 
 TIME = "time"
 
@@ -129,6 +128,8 @@ def write_csv(path: str | os.PathLike, data: np.ndarray) -> Path:
 
 def read_csv(path: str | os.PathLike) -> np.ndarray:
     """Read a result CSV with fmpy (every column as float64)."""
+    from fmpy.util import read_csv as _fmpy_read_csv  # fmpy takes ~0.1 s to import
+
     return _fmpy_read_csv(str(path))
 
 
