@@ -37,19 +37,22 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import asdict, dataclass, field
 from itertools import product
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim.engine.master import COUPLINGS
 from cosim.engine.results import write_json
+from cosim.engine.timing import COUPLINGS  # not from .master: that imports fmpy
 from cosim.experiments.metrics import SUMMARY_KEYS
 from cosim.experiments.scenarios import Scenario, load_scenario
 from fmu_controller.vocabulary import EXAMPLES, MODES
+
+if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
 
 #: Bump when the metrics of a run change meaning (invalidates cached runs).
 CACHE_VERSION = 4
@@ -397,6 +400,8 @@ def run_sweep(
     bar = _Progress(len(configs), n_cached, progress)
     workers = jobs or os.cpu_count() or 1
     own = executor is None and batches
+    if own:  # multiprocessing (~20 ms to import) only when there are runs to compute
+        from concurrent.futures import ProcessPoolExecutor
     pool = ProcessPoolExecutor(workers, initializer=ignore_interrupt) if own else executor
 
     def submit(batch: list[tuple[str, int]]) -> Future:
