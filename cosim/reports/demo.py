@@ -22,25 +22,26 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
 
 from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.metrics import RHO_CONVERGED, STUCK_WINDOW, THETA_PARKED
-from cosim.experiments.run import RunResult, file_sha256, provenance, run_scenario
 from cosim.experiments.scenarios import Scenario, load_scenario
 from cosim.experiments.sweep import close_pool, ignore_interrupt
-from cosim.fmus import default_fmus
-from cosim.reports.plots import DPI, bounded_unsafe_boxes, color
-from cosim.reports.run_files import save_figures_atomically, write_run
 from fmu_controller.vocabulary import EXAMPLES
 from fmu_controller.vocabulary import MODES as CONTROLLERS
+
+# matplotlib, fmpy (runs, FMUs) and multiprocessing are imported where they are used:
+# the command line imports this module to build its parser (DEMO_PERIODS).
+if TYPE_CHECKING:
+    from concurrent.futures import Future
+
+    from matplotlib.figure import Figure
+
+    from cosim.experiments.run import RunResult
 
 #: Sample periods of the demo: near-continuous, the default, and one where it breaks.
 DEMO_PERIODS = (0.001, 0.01, 0.02)
@@ -163,6 +164,12 @@ def run_demo(
     log : callable
         Progress messages.
     """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from cosim.experiments.run import run_scenario
+    from cosim.fmus import default_fmus
+    from cosim.reports.run_files import save_figures_atomically, write_run
+
     start = time.perf_counter()
     out = Path(out_dir)
     fmus = default_fmus(fmu_dir)
@@ -290,6 +297,12 @@ class Remedy:
 def remedy_path_figure(remedy: Remedy) -> Figure:
     """The paths of ``blocked``, one panel per variant (the continuous reference and every
     co-simulation), the keep-out ellipse shaded, the remedy's waypoints marked (+)."""
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from cosim.reports.plots import bounded_unsafe_boxes, color
+
     fig = Figure(figsize=(11.0, 5.6), layout="constrained")
     axes = fig.subplots(1, len(REMEDY_VARIANTS), sharex=True, sharey=True, squeeze=False)[0]
     scenario = next(iter(remedy.runs.values()))[0].scenario
@@ -347,6 +360,9 @@ def remedy_path_figure(remedy: Remedy) -> Figure:
 def remedy_figures(remedy: Remedy, out: Path) -> dict[str, Any]:
     """``blocked_path.png`` and the figure set of each variant; name -> path (per variant:
     name -> dict of paths)."""
+    from cosim.reports.plots import DPI
+    from cosim.reports.run_files import save_figures_atomically
+
     figs: dict[str, Any] = {}
     for v in REMEDY_VARIANTS:
         ref = remedy.references[v][1]
@@ -522,6 +538,8 @@ def render_report(
 ) -> str:
     """The text of report.md; ``fmus`` (name: path) are listed with their SHA-256;
     ``remedy``: the section on the deadlock remedy (``blocked``)."""
+    from cosim.experiments.run import file_sha256, provenance
+
     ms = ", ".join(f"{Ts * 1e3:g} ms" for Ts in periods)
     e1, e2 = (runs[(e, CONTROLLERS[0])][0].scenario for e in EXAMPLES)
     blocks = "\n".join(_figure_block(e, c, figures[(e, c)], out) for (e, c) in figures)
