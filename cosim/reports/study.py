@@ -29,16 +29,11 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
-
-from cosim.engine.results import atomic_writer, write_json  # noqa: E402
-from cosim.experiments.metrics import diverged  # noqa: E402
-from cosim.reports.study_rows import (  # noqa: E402
+from cosim.engine.results import atomic_writer, write_json
+from cosim.experiments.metrics import diverged
+from cosim.reports.study_rows import (
     STUDY_DELAYS,
     STUDY_TS,
     Row,
@@ -49,8 +44,8 @@ from cosim.reports.study_rows import (  # noqa: E402
     variant,
     variants,
 )
-from cosim.reports.study_text import render_data, render_sweep, scenario_order  # noqa: E402
-from fmu_controller.vocabulary import MODES, VARIANT_OPTIONS  # noqa: E402
+from cosim.reports.study_text import render_data, render_sweep, scenario_order
+from fmu_controller.vocabulary import MODES, VARIANT_OPTIONS
 
 DPI = 100
 
@@ -122,12 +117,23 @@ def group_suffix(group: tuple[int, float | None]) -> str:
     return (f"_lat{latency}" if latency else "") + ("" if eps is None else f"_eps{eps:g}")
 
 
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, imported when the first figure is drawn
+    (matplotlib takes ~0.6 s to import; the sweep outputs and the study page need none)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _panels(n: int, width: float = 4.6, height: float = 3.4, sharey: bool = False):
     """A constrained-layout figure with n panels in rows of at most 3 (extra ones hidden;
     ``sharey``: one y scale, labelled on every panel)."""
     ncols = min(3, n)
     nrows = math.ceil(n / ncols)
-    fig, axes = plt.subplots(
+    fig, axes = _pyplot().subplots(
         nrows,
         ncols,
         figsize=(width * ncols, height * nrows + 0.6),
@@ -152,6 +158,8 @@ def _suptitle(fig, scenario: str, what: str, group: tuple[int, float | None]) ->
 
 def _cell_marks(ax, sel, ts, ds, mark) -> None:
     """Grey diverged cells with their marker, and ``mark(row)`` text on the others."""
+    from matplotlib.patches import Rectangle
+
     for r in sel:
         x, y = ts.index(r["Ts"]), ds.index(r["delay_samples"])
         if diverged(r):
@@ -200,6 +208,8 @@ def _value(row: dict[str, Any], key: str) -> float:
 def map_figure(rows, scenario: str, kind: str, group: tuple[int, float | None] = (0, None)):
     """Safety (``kind="safety"``) or convergence (``"convergence"``) map of a scenario's
     runs from its own initial state, one panel per variant, for one (latency, eps) group."""
+    import matplotlib
+
     ctls = [c for c in variants(rows, scenario) if series(rows, scenario, c, group=group)]
     fig, axes = _panels(len(ctls))
     for ax, ctl in zip(axes, ctls, strict=True):
@@ -228,6 +238,8 @@ def map_figure(rows, scenario: str, kind: str, group: tuple[int, float | None] =
 def fraction_safe_figure(rows, scenario: str, group: tuple[int, float | None] = (0, None)):
     """The runs from random initial states: per variant, Ts and d the fraction of them that
     stayed safe and did not diverge (text: safe / runs)."""
+    import matplotlib
+
     ctls = [
         c
         for c in variants(rows, scenario)
@@ -276,6 +288,8 @@ def min_h_figure(
     """min h (fine grid) versus Ts: one panel per variant, markers per delay (grid points
     only, no lines between them), diverged runs as grey diamonds at the bottom edge, the
     continuous-time value dotted."""
+    import matplotlib
+
     ctls = [c for c in variants(rows, scenario) if series(rows, scenario, c, group=group)]
     fig, axes = _panels(len(ctls), height=3.3, sharey=True)
     base = {"qp+margin": "qp", "qp+predict": "qp", "qp+margin+predict": "qp"}
@@ -351,7 +365,7 @@ def write_figures(out_dir, rows, references=None, order=None) -> list[Path]:
             for fname, fig in figs.items():
                 with atomic_writer(out / fname, "wb") as f:
                     fig.savefig(f, format="png", dpi=DPI)
-                plt.close(fig)
+                _pyplot().close(fig)
                 paths.append(out / fname)
     return paths
 
