@@ -27,6 +27,7 @@ from fmi_runtime.host import build_c_host, host_args
 from fmu_controller.component import SampledController
 from fmu_controller.controllers import Controller
 from fmu_controller.params import EXAMPLE1
+from fmu_controller.settings import ControllerSettings
 from fmu_controller.vocabulary import STATE_NAMES as STATES
 from plants import start_parameter
 
@@ -65,7 +66,7 @@ def time_loop(states, step) -> float:
 
 
 def python_component(states) -> float:
-    comp = SampledController(EXAMPLE1, "qp", TS, 0)
+    comp = SampledController(ControllerSettings(Ts=TS))
     comp.initialize(0.0)
 
     def step(t, s):

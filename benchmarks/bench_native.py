@@ -109,8 +109,7 @@ def large_sweep(fmus, n: int, jobs: int) -> None:
     """N short runs streamed to disk; wall time and peak RSS (master, largest worker)."""
     grid = SweepGrid(
         scenarios=["example1"],
-        controllers=["qp"],
-        Ts=[1e-2],
+        settings={"controller": ["qp"], "Ts": [1e-2]},
         random_ics=n - 1,
         stop_time=0.05,
         engine="native",

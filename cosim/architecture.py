@@ -133,9 +133,9 @@ LAYERS: tuple[Layer, ...] = (
     ),
     Layer(
         "cli",
-        ("cosim.cli", "cosim.commands", "cosim.architecture"),
+        ("cosim.cli", "cosim.commands", "cosim.architecture", "cosim.spelling"),
         ("cosim", "cosim.__main__"),
-        "the `cosim` command, its subcommands and this layer table",
+        "the `cosim` command, its subcommands, this layer table and where settings are spelled",
         ("reports", "experiments", "engine", "registry", "models", "fmi_runtime", "math"),
     ),
 )
@@ -459,6 +459,13 @@ def stats(graph: ImportGraph) -> Stats:
     return Stats(len(modules), clients, cycles(graph), largest, lines[largest])
 
 
+def largest(graph: ImportGraph, n: int = 8) -> list[tuple[str, int]]:
+    """The ``n`` longest modules of the packages of ``graph`` and their line counts."""
+    modules = [m for m in graph.modules if client_of(m) is None]
+    lines = {m: len(graph.files[m].read_text(encoding="utf-8").splitlines()) for m in modules}
+    return sorted(lines.items(), key=lambda item: -item[1])[:n]
+
+
 def table() -> str:
     """The layer table as Markdown, top layer first (the order of docs/architecture.md)."""
     rows = ["| layer | modules | owns | may import |", "|---|---|---|---|"]
@@ -488,6 +495,7 @@ def report(graph: ImportGraph) -> list[str]:
         f"cycles: {len(figures.cycles)}",
         *(f"  cycle: {' <-> '.join(c)}" for c in figures.cycles),
         f"largest module: {figures.largest} ({figures.largest_lines} lines)",
+        "largest modules: " + ", ".join(f"{m} ({n})" for m, n in largest(graph)),
     ]
     found = violations(graph)
     lines.append(f"violations: {len(found)}")

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 from fmu_controller.controllers import Controller, ControlOutput
 from fmu_controller.detour import GOAL, Target
-from fmu_controller.params import COMPONENT_BOUNDS, EXAMPLE1, ControllerParams
-from fmu_controller.vocabulary import CONTROL_NAMES, DEFAULT_TS, MODES, STATE_NAMES
+from fmu_controller.settings import DEFAULT_SETTINGS, ControllerSettings
+from fmu_controller.vocabulary import CONTROL_NAMES, STATE_NAMES
 
 #: A sample is due at a communication point within SAMPLE_TOL Ts before t_k.
 SAMPLE_TOL = 1e-6
@@ -103,57 +103,28 @@ class SampledController:
 
     Parameters
     ----------
-    params : ControllerParams
-    mode : {"nominal", "pmn", "qp"}
-    Ts : float
-        Sample period (s), > 0.
-    delay_samples : int
-        Computation delay d >= 0: u computed at t_k is applied from t_{k+d}.
+    settings : ControllerSettings
+        The mode, Ts, delay d, sampled-data margin, delay predictor, deadlock remedy and
+        the paper's parameters (``fmu_controller.settings``, validated there). The margin
+        covers a hold of Ts (docs/theory.md, section 5; the ``qp`` mode only). The
+        predictor evaluates the controller at the state predicted for t_{k+d}
+        (``predict_state``). The deadlock remedy's target (``fmu_controller.detour``,
+        docs/theory.md section 7) is advanced once per sample, at the state the
+        controller is evaluated at.
     solver : {"closed_form", "proxsuite"}
-    margin_mode : int
-        0: the paper's QP; 1: the QP with the sampled-data margin for a hold of Ts
-        (docs/theory.md, section 5). Only the ``qp`` mode uses it.
-    predict_delay : bool
-        With d > 0, evaluate the controller at the state predicted for t_{k+d}
-        (``predict_state``) instead of the measured one.
-    deadlock_mode : int
-        0: the paper's CLF about the goal; 1: the deadlock remedy (detour waypoints with
-        hysteresis, ``fmu_controller.detour``, docs/theory.md section 7). Its target is
-        advanced once per sample, at the state the controller is evaluated at.
-
-    Raises
-    ------
-    ValueError
-        On a bad mode, Ts, delay_samples, margin_mode or deadlock_mode, naming it and the
-        allowed range (``params.COMPONENT_BOUNDS``).
     """
 
     def __init__(
-        self,
-        params: ControllerParams = EXAMPLE1,
-        mode: str = "qp",
-        Ts: float = DEFAULT_TS,
-        delay_samples: int = 0,
-        solver: str = "closed_form",
-        margin_mode: int = 0,
-        predict_delay: bool = False,
-        deadlock_mode: int = 0,
+        self, settings: ControllerSettings = DEFAULT_SETTINGS, solver: str = "closed_form"
     ) -> None:
-        if mode not in MODES:
-            raise ValueError(f"parameter mode must be one of {MODES}, got {mode!r}")
-        Ts = COMPONENT_BOUNDS["Ts"].check("Ts", Ts)
-        delay_samples = COMPONENT_BOUNDS["delay_samples"].check("delay_samples", delay_samples)
-        margin_mode = COMPONENT_BOUNDS["margin_mode"].check("margin_mode", margin_mode)
-        self.params = params
-        self.mode = mode
-        self.Ts = float(Ts)
-        self.delay_samples = delay_samples
-        self.margin_mode = margin_mode
-        self.predict_delay = bool(predict_delay)
-        self.deadlock_mode = COMPONENT_BOUNDS["deadlock_mode"].check("deadlock_mode", deadlock_mode)
-        self.controller = Controller(
-            params, mode, solver, self.Ts if margin_mode else 0.0, self.deadlock_mode
-        )
+        if not isinstance(settings, ControllerSettings):
+            raise ValueError(f"settings must be a ControllerSettings, got {type(settings)}")
+        self.settings = settings
+        self.params = settings.params
+        self.mode = settings.controller
+        self.Ts = settings.Ts
+        self.delay_samples = settings.delay_samples
+        self.controller = Controller.of(settings, solver)
         self.start_time = 0.0
         self._s: _ComponentState | None = None
 
@@ -301,7 +272,7 @@ class SampledController:
             raise ValueError(f"inputs {missing} were never set before the sample at t = {s.time:g}")
         d = self.delay_samples
         state = s.inputs
-        if self.predict_delay and d > 0:
+        if self.settings.predict_delay and d > 0:
             sent = [(0.0, 0.0)] * max(0, d - len(s.held)) + s.held[-d:]
             state = predict_state(s.inputs, sent[-d:], self.Ts)
         supervisor = self.controller.supervisor

@@ -22,7 +22,7 @@ from fmu_controller.detour import GOAL, Supervisor, Target, target_frame_state
 from fmu_controller.generated import kernel as _kernel
 from fmu_controller.lyapunov import lyapunov_P
 from fmu_controller.multi_qp import LimitedQPSolver, MultiSolution, box_bounds, solve_multi
-from fmu_controller.params import COMPONENT_BOUNDS, ControllerParams
+from fmu_controller.params import SAFE_SET, ControllerParams
 from fmu_controller.polar import polar_coordinates
 from fmu_controller.qp import (
     ACTIVE_NONE,
@@ -31,6 +31,7 @@ from fmu_controller.qp import (
     solve_closed_form,
     solve_proxsuite,
 )
+from fmu_controller.settings import SETTING, ControllerSettings
 from fmu_controller.vocabulary import MODE_INDEX, MODES, STATE_NAMES
 
 #: Fixed-point iterations on the input bound of the sampled-data margin, and growth.
@@ -42,9 +43,11 @@ SOLVERS = {"closed_form": solve_closed_form, "proxsuite": solve_proxsuite}
 
 
 def kernel_parameters(params: ControllerParams) -> tuple[float, ...]:
-    """The parameter tuple of the generated kernel, with P from python-control."""
+    """The parameter tuple of the generated kernel, with P from python-control; the
+    kernel's h_c0 ... h_cyy are obstacle 1 (the other obstacles: ``obstacle_terms``)."""
     P = lyapunov_P(params.lam, params.k_rho, params.k_alpha)
     values = params.as_dict() | {"p11": P[0, 0], "p12": P[0, 1], "p22": P[1, 1]}
+    values |= dict(zip(SAFE_SET, params.obstacles[0], strict=True))
     return tuple(float(values[name]) for name in _kernel.PARAMETERS)
 
 
@@ -126,8 +129,20 @@ class Controller:
         self.margin_hold = float(margin_hold)
         self._kernel_params = kernel_parameters(params)
         self._limited = LimitedQPSolver("proxsuite" if solver == "proxsuite" else "exact")
-        self.deadlock_mode = COMPONENT_BOUNDS["deadlock_mode"].check("deadlock_mode", deadlock_mode)
+        self.deadlock_mode = SETTING["deadlock_mode"].check(deadlock_mode)
         self.supervisor = Supervisor(params, self._kernel_params) if deadlock_mode else None
+
+    @classmethod
+    def of(cls, settings: ControllerSettings, solver: str = "closed_form") -> Controller:
+        """The controller of a settings record (``fmu_controller.settings``): its mode,
+        the margin over its hold and its deadlock remedy."""
+        return cls(
+            settings.params,
+            settings.controller,
+            solver,
+            settings.margin_hold,
+            settings.deadlock_mode,
+        )
 
     def kernel(self, state: Sequence[float], target: Target = GOAL) -> dict[str, float]:
         """Every kernel output (symbolic.kernel_expressions) at a measured state; the
@@ -156,7 +171,7 @@ class Controller:
                     strict=True,
                 )
             )
-            for c in self.params.extra_obstacles
+            for c in self.params.obstacles[1:]
         ]
 
     def __call__(self, state: Sequence[float], target: Target = GOAL) -> ControlOutput:

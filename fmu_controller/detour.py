@@ -1,6 +1,7 @@
 """The deadlock remedy: a hybrid target with hysteresis (docs/theory.md, section 7).
 
-With ``deadlock_mode = 1`` the CLF of the QP is the paper's CLF about a *target* pose,
+With the remedy on (variant ``+detour``) the CLF of the QP is the paper's CLF about a
+*target* pose,
 which is the goal (the origin, theta = 0) or a detour waypoint beside a keep-out ellipse
 that blocks the straight way. The CBF rows are not touched. The target is the discrete
 state of a hybrid controller; it changes only when a guard fires:

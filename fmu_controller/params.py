@@ -4,9 +4,9 @@ Defaults are the paper's Example 1 (Section IV): lambda=3, k_rho=2, k_alpha=4, k
 k_omega=6, nu=10, mu=1, m=2, gamma=1.5, H = 0.1 I, h = 1 + x - 8 y^2, alpha_B(s) = s.
 The paper gives no value of eps; the default and its evidence are in docs/theory.md.
 
-Every range is defined here once: ``ControllerParams`` checks them in Python, the
-sampled-data component checks ``COMPONENT_BOUNDS``, and the FMU's range checks are
-generated from both (``fmu_controller/fmu/params_c.py``).
+Every range is defined here once: ``ControllerParams`` checks them in Python, and the
+FMU's range checks are generated from them and from the ranges of the other controller
+settings (``fmu_controller.settings``; ``fmu_controller/fmu/params_c.py``).
 
 Names: every parameter has one public name, used by the FMU variables, scenario keys,
 ``--param`` and ``summary.json``. It is the field name, except ``lambda`` (a Python
@@ -22,8 +22,6 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 import numpy as np
-
-from fmu_controller.vocabulary import DEFAULT_TS, MODES
 
 #: Largest computation delay d (samples) of the component and the FMU.
 MAX_DELAY_SAMPLES = 1000
@@ -49,6 +47,13 @@ class Bounds:
         if self.integer and self.high is not None:
             return f"in {self.low:g}..{self.high:g}"
         return f"{'>=' if self.low_inclusive else '>'} {self.low:g}"
+
+    def range_text(self) -> str:
+        """The range for a docs table: ``integer 0 .. 1000``, ``real > 0``."""
+        if self.integer and self.high is not None:
+            return f"integer {self.low:g} .. {self.high:g}"
+        text = self.requirement() + (f", <= {self.high:g}" if self.high is not None else "")
+        return ("integer " if self.integer else "real ") + text
 
     def contains(self, value: float) -> bool:
         ok = value >= self.low if self.low_inclusive else value > self.low
@@ -95,60 +100,12 @@ RANGES: dict[str, Bounds] = {
     "u2_max": Bounds("limit |u2| <= u2_max in rad/s2, 0 = no limit", 0.0, True),
 }
 EPS_DESCRIPTION = "weight eps of the CLF decay alpha, in (0, mu)"
+#: The paper's one-obstacle names of obstacle 1's coefficients (the kernel's symbols).
 SAFE_SET = tuple(f"h_{c}" for c in COEFFICIENT_NAMES)
 N_OBSTACLES_BOUNDS = Bounds("number of obstacles h_i > 0", 1, True, MAX_OBSTACLES, integer=True)
 
-#: Parameters of the sampled-data component (and the FMU) besides ControllerParams.
-COMPONENT_BOUNDS: dict[str, Bounds] = {
-    "mode": Bounds(
-        "controller: " + ", ".join(f"{i} {name}" for i, name in enumerate(MODES)),
-        0,
-        True,
-        len(MODES) - 1,
-        integer=True,
-    ),
-    "Ts": Bounds("sample period Ts in s"),
-    "delay_samples": Bounds(
-        "computation delay d in samples: u computed at t_k is applied from t_(k+d)",
-        0,
-        True,
-        MAX_DELAY_SAMPLES,
-        integer=True,
-    ),
-    "margin_mode": Bounds(
-        "0: the paper's QP; 1: QP with the sampled-data CBF margin over a hold of Ts "
-        "(docs/theory.md, section 5)",
-        0,
-        True,
-        1,
-        integer=True,
-    ),
-    "deadlock_mode": Bounds(
-        "0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints "
-        "around keep-out ellipses with hysteresis (docs/theory.md, section 7)",
-        0,
-        True,
-        1,
-        integer=True,
-    ),
-}
-#: Defaults of the component parameters (predict_delay is a Boolean, default false).
-COMPONENT_DEFAULTS: dict[str, float | int | bool] = {
-    "mode": MODES.index("qp"),
-    "Ts": DEFAULT_TS,
-    "delay_samples": 0,
-    "margin_mode": 0,
-    "deadlock_mode": 0,
-    "predict_delay": False,
-}
-PREDICT_DELAY_DESCRIPTION = (
-    "with delay_samples > 0: evaluate the controller at the state predicted for the time "
-    "its output will act"
-)
-
 #: Public name of each field spelled differently (FMU, scenario, --param, summary.json).
-#: The first obstacle's coefficients h_c0 ... are h1_c0 ..., like obstacles 2 .. 8.
-PUBLIC_NAME = {"lam": "lambda"} | {f"h_{c}": f"h1_{c}" for c in COEFFICIENT_NAMES}
+PUBLIC_NAME = {"lam": "lambda"}
 #: Spellings accepted besides the public names: the paper's one-obstacle form h_c0 ...
 ALIASES = {f"h_{c}": f"h1_{c}" for c in COEFFICIENT_NAMES}
 RETIRED = {"lam": "lambda"}
@@ -175,7 +132,8 @@ def field_name(name: str) -> str:
     if name in RETIRED:
         raise ValueError(f"parameter {name!r} is called {RETIRED[name]!r}: use that name")
     name = ALIASES.get(name, name)
-    field = {public_name(f.name): f.name for f in fields(ControllerParams)}.get(name)
+    names = {public_name(f.name): f.name for f in fields(ControllerParams) if f.name != "obstacles"}
+    field = names.get(name)
     if field is None:
         raise ValueError(
             f"unknown controller parameter {name!r}; parameters are {', '.join(PUBLIC_NAMES)} "
@@ -188,8 +146,9 @@ def field_name(name: str) -> str:
 class ControllerParams:
     """All parameters of the paper's controllers, validated on construction.
 
-    The safe set is the quadratic h(x, y) = h_c0 + h_cx x + h_cy y + h_cxx x^2
-    + h_cxy x y + h_cyy y^2 (Proposition 4); H = diag(H_v, H_omega). The field ``lam``
+    The safe set is where every quadratic h_i(x, y) = c0 + cx x + cy y + cxx x^2
+    + cxy x y + cyy y^2 of ``obstacles`` is > 0; obstacle 1 alone is the paper's h
+    (Proposition 4; the kernel's h_c0 ... h_cyy). H = diag(H_v, H_omega). The field ``lam``
     is the parameter ``lambda`` (its public name, see the module docstring).
 
     Raises
@@ -211,28 +170,23 @@ class ControllerParams:
     eps: float = 0.5
     H_v: float = 0.1
     H_omega: float = 0.1
-    h_c0: float = 1.0
-    h_cx: float = 1.0
-    h_cy: float = 0.0
-    h_cxx: float = 0.0
-    h_cxy: float = 0.0
-    h_cyy: float = -8.0
     alpha_B: float = 1.0
     rho_min: float = 1e-6
     u1_max: float = 0.0
     u2_max: float = 0.0
-    #: Obstacles 2 .. N (N <= MAX_OBSTACLES): six coefficients each, like h_c0 ... h_cyy.
-    extra_obstacles: tuple[tuple[float, ...], ...] = ()
+    #: Obstacles 1 .. N (N <= MAX_OBSTACLES): the coefficients (c0, cx, cy, cxx, cxy, cyy)
+    #: of each; obstacle 1 alone is the paper's h (Example 1: 1 + x - 8 y^2).
+    obstacles: tuple[tuple[float, ...], ...] = ((1.0, 1.0, 0.0, 0.0, 0.0, -8.0),)
 
     def __post_init__(self) -> None:
         unbounded = Bounds("", -math.inf, True)
         for f in fields(self):
-            if f.name == "extra_obstacles":
+            if f.name == "obstacles":
                 continue
             bounds = RANGES.get(f.name, unbounded)
             value = bounds.check(public_name(f.name), getattr(self, f.name))
             object.__setattr__(self, f.name, value)
-        object.__setattr__(self, "extra_obstacles", self._checked_extra_obstacles())
+        object.__setattr__(self, "obstacles", self._checked_obstacles())
         if not 0.0 < self.eps < self.mu:
             raise ValueError(
                 f"parameter eps (decay weight of alpha) must be in (0, mu) = (0, {self.mu:g}), "
@@ -240,16 +194,16 @@ class ControllerParams:
                 "z = omega_tilde = 0 (docs/theory.md)"
             )
 
-    def _checked_extra_obstacles(self) -> tuple[tuple[float, ...], ...]:
-        extra = tuple(tuple(obstacle) for obstacle in self.extra_obstacles)
-        if len(extra) > MAX_OBSTACLES - 1:
+    def _checked_obstacles(self) -> tuple[tuple[float, ...], ...]:
+        obstacles = tuple(tuple(obstacle) for obstacle in self.obstacles)
+        if not N_OBSTACLES_BOUNDS.contains(len(obstacles)):
             raise ValueError(
                 f"parameter n_obstacles ({N_OBSTACLES_BOUNDS.description}) must be "
-                f"{N_OBSTACLES_BOUNDS.requirement()}, got {len(extra) + 1}"
+                f"{N_OBSTACLES_BOUNDS.requirement()}, got {len(obstacles)}"
             )
         unbounded = Bounds("", -math.inf, True)
         checked = []
-        for k, obstacle in enumerate(extra, start=2):
+        for k, obstacle in enumerate(obstacles, start=1):
             names = obstacle_names(k)
             if len(obstacle) != len(names):
                 raise ValueError(f"obstacle {k} needs the 6 coefficients {', '.join(names)}")
@@ -259,13 +213,8 @@ class ControllerParams:
         return tuple(checked)
 
     @property
-    def obstacles(self) -> tuple[tuple[float, ...], ...]:
-        """The coefficients (c0, cx, cy, cxx, cxy, cyy) of every obstacle, the first first."""
-        return (self.safe_set, *self.extra_obstacles)
-
-    @property
     def n_obstacles(self) -> int:
-        return 1 + len(self.extra_obstacles)
+        return len(self.obstacles)
 
     @property
     def has_limits(self) -> bool:
@@ -290,28 +239,28 @@ class ControllerParams:
             ``n_obstacles``.
         """
         changes: dict[str, Any] = {}
-        obstacles = [list(o) for o in self.extra_obstacles]
+        obstacles = [list(o) for o in self.obstacles]
         n = values.get("n_obstacles", self.n_obstacles)
         n = int(N_OBSTACLES_BOUNDS.check("n_obstacles", n))
         unset = [[math.nan] * len(COEFFICIENT_NAMES) for _ in range(MAX_OBSTACLES)]
-        obstacles = (obstacles + unset)[: n - 1]
+        obstacles = (obstacles + unset)[:n]
         for name, value in values.items():
             if name == "n_obstacles":
                 continue
             k, coefficient = obstacle_slot(name)
-            if k is None or k == 1:
+            if k is None:
                 changes[field_name(name)] = value
             elif k > n:
                 raise ValueError(f"parameter {name} belongs to obstacle {k} but n_obstacles = {n}")
             else:
-                obstacles[k - 2][COEFFICIENT_NAMES.index(coefficient)] = value
-        for k, obstacle in enumerate(obstacles, start=2):
+                obstacles[k - 1][COEFFICIENT_NAMES.index(coefficient)] = value
+        for k, obstacle in enumerate(obstacles, start=1):
             missing = [
                 nm for nm, c in zip(obstacle_names(k), obstacle, strict=True) if math.isnan(c)
             ]
             if missing:
                 raise ValueError(f"obstacle {k} of n_obstacles = {n} has no {', '.join(missing)}")
-        return replace(self, **changes, extra_obstacles=tuple(map(tuple, obstacles)))
+        return replace(self, **changes, obstacles=tuple(map(tuple, obstacles)))
 
     def as_dict(self) -> dict[str, Any]:
         """``{field: value}`` (Python names)."""
@@ -324,17 +273,12 @@ class ControllerParams:
         out: dict[str, float | int] = {
             public_name(f.name): getattr(self, f.name)
             for f in fields(self)
-            if f.name not in SAFE_SET and f.name != "extra_obstacles"
+            if f.name != "obstacles"
         }
         out["n_obstacles"] = self.n_obstacles
         for k, obstacle in enumerate(self.obstacles, start=1):
             out |= dict(zip(obstacle_names(k), obstacle, strict=True))
         return {name: out.get(name, 0.0) for name in PUBLIC_NAMES} if all_slots else out
-
-    @property
-    def safe_set(self) -> tuple[float, ...]:
-        """The first obstacle (h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy): the paper's h."""
-        return tuple(getattr(self, n) for n in SAFE_SET)
 
     def h_each(self, x: Any, y: Any) -> list[Any]:
         """Every h_i(x, y), the first first (works on arrays)."""
@@ -363,13 +307,9 @@ def obstacle_slot(name: str) -> tuple[int | None, str | None]:
 
 #: Public names of all controller parameters, in the FMU's order (obstacles last).
 PUBLIC_NAMES = (
-    *(
-        public_name(f.name)
-        for f in fields(ControllerParams)
-        if f.name not in SAFE_SET and f.name != "extra_obstacles"
-    ),
+    *(public_name(f.name) for f in fields(ControllerParams) if f.name != "obstacles"),
     "n_obstacles",
     *(n for k in range(1, MAX_OBSTACLES + 1) for n in obstacle_names(k)),
 )
 EXAMPLE1 = ControllerParams()
-EXAMPLE2 = ControllerParams(H_v=1.0, H_omega=1.0, h_c0=1.0, h_cx=-1.0, h_cyy=8.0)
+EXAMPLE2 = ControllerParams(H_v=1.0, H_omega=1.0, obstacles=((1.0, -1.0, 0.0, 0.0, 0.0, 8.0),))

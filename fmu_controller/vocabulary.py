@@ -16,25 +16,9 @@ MODE_INDEX = {name: i for i, name in enumerate(MODES)}
 #: The paper's examples, shipped as ``cosim/scenarios/<name>.toml``.
 EXAMPLES = ("example1", "example2")
 #: Study variants: a mode, with the QP's sampled-data margin and/or delay predictor, and
-#: the deadlock remedy (``+detour``, docs/theory.md section 7).
+#: the deadlock remedy (``+detour``, docs/theory.md section 7); the settings each names
+#: are ``fmu_controller.settings.variant_settings``.
 VARIANTS = (*MODES, "qp+margin", "qp+predict", "qp+margin+predict", "qp+detour")
 #: Default sample period Ts (s) of the component, the FMU and a scenario.
 DEFAULT_TS = 1e-3
 
-
-def variant_name(
-    mode: str, margin_mode: int = 0, predict_delay: bool = False, deadlock_mode: int = 0
-) -> str:
-    """The study variant of a controller configuration (``qp+margin+predict``, ...)."""
-    options = ("+margin" if margin_mode else "") + ("+predict" if predict_delay else "")
-    return mode + options + ("+detour" if deadlock_mode else "")
-
-
-#: Variant name -> (mode, margin_mode, predict_delay, deadlock_mode) of every variant.
-VARIANT_OPTIONS = {
-    variant_name(c, m, p, dm): (c, m, p, dm)
-    for c in MODES
-    for m in (0, 1)
-    for p in (False, True)
-    for dm in (0, 1)
-}

@@ -272,3 +272,28 @@ def test_check_exits_1_on_a_problem_and_0_on_a_clean_tree(
 def test_graph_drawn(tree: ImportGraph, tmp_path: Path) -> None:
     path = architecture.draw(tree, tmp_path / "out" / "graph.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_option_settings_are_spelled_only_in_their_homes() -> None:
+    """Adding a setting is the record, the math and the C kernel (docs/architecture.md):
+    no other hand-written module spells an option setting's name."""
+    from cosim import spelling
+
+    found = spelling.spellings()
+    for name in spelling.GUARDED:
+        assert len(found[name]) <= 5, (name, found[name])
+        assert [f for f in found[name] if not spelling.at_home(f)] == [], name
+
+
+def test_spellings_find_a_name_outside_its_homes(tmp_path: Path) -> None:
+    from cosim import spelling
+
+    for folder in ("fmu_controller", "cosim"):
+        (tmp_path / folder).mkdir()
+    (tmp_path / "fmu_controller" / "settings.py").write_text("margin_mode = 0\n")
+    (tmp_path / "cosim" / "report.py").write_text("x = row['margin_mode']\n")
+    (tmp_path / "cosim" / "made.py").write_text("# generated: do not edit\nmargin_mode = 1\n")
+    found = spelling.spellings(tmp_path)
+    assert found["margin_mode"] == ["fmu_controller/settings.py", "cosim/report.py"]
+    assert found["deadlock_mode"] == []
+    assert any("outside its homes: cosim/report.py" in line for line in spelling.report(tmp_path))

@@ -80,12 +80,12 @@ def test_cli_reference_wall_budget_writes_a_partial_file_set(stuck_file, tmp_pat
 
 def _slow_run(config: RunConfig) -> dict:
     """A run that takes longer than any timeout of the tests for controller qp."""
-    time.sleep(5.0 if config.controller == "qp" else 0.0)
+    time.sleep(5.0 if config.setting_values["controller"] == "qp" else 0.0)
     return flat_config(config)
 
 
 def test_sweep_run_timeout_fails_the_run_uncached_and_retries_it(tmp_path):
-    configs = [RunConfig("example1", c, 0.01) for c in ("qp", "nominal")]
+    configs = [RunConfig.of("example1", controller=c, Ts=0.01) for c in ("qp", "nominal")]
     first = run_sweep(configs, tmp_path, jobs=1, run=_slow_run, progress=False, run_timeout=0.5)
     assert [r["controller"] for r in first.rows] == ["nominal"]
     assert [f["controller"] for f in first.failed] == ["qp"]

@@ -19,7 +19,8 @@ from cosim.experiments.run import plant_values, timing
 from cosim.experiments.scenario_fmu import scenario_starts
 from cosim.experiments.scenarios import load_scenario
 from fmu_controller.fmu import controller_spec_with_starts
-from fmu_controller.params import COMPONENT_DEFAULTS, PUBLIC_NAMES
+from fmu_controller.params import PUBLIC_NAMES
+from fmu_controller.settings import COMPONENT_DEFAULTS
 
 SCENARIO = "corridor"
 

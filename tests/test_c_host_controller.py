@@ -11,6 +11,7 @@ from fmu_helpers import STATES, host_args, instantiate, value_refs
 
 from fmu_controller.component import SampledController
 from fmu_controller.params import EXAMPLE1, EXAMPLE2
+from fmu_controller.settings import ControllerSettings
 from plants import start_parameter
 
 START = {"example1": (7.0, 0.63, 2.55, -3.73, 4.13), "example2": (-5.0, 4.58, 4.65, -3.42, 4.71)}
@@ -45,7 +46,7 @@ def _python_twin_run(plant, example, Ts, stop):
     fmu.setReal([pv[start_parameter(n)] for n in STATES], list(START[example]))
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    ctrl = SampledController(PARAMS[example], "qp", Ts, 0)
+    ctrl = SampledController(ControllerSettings(params=PARAMS[example], Ts=Ts))
     ctrl.initialize(0.0)
     rows = []
     y = fmu.getReal([pv[n] for n in STATES])

@@ -14,6 +14,7 @@ from helpers import random_states
 from fmu_controller.component import OUTPUT_NAMES, SampledController
 from fmu_controller.controllers import Controller
 from fmu_controller.params import EXAMPLE1, EXAMPLE2
+from fmu_controller.settings import ControllerSettings
 
 STATE = ("x", "y", "theta", "v", "omega")
 
@@ -84,7 +85,13 @@ def test_timing_semantics_equal_python_component(
         predict_delay=predict_delay,
     )
     python = SampledController(
-        EXAMPLE2, "qp", Ts, delay_samples, margin_mode=margin_mode, predict_delay=predict_delay
+        ControllerSettings(
+            params=EXAMPLE2,
+            Ts=Ts,
+            delay_samples=delay_samples,
+            margin_mode=margin_mode,
+            predict_delay=predict_delay,
+        )
     )
     python.initialize(0.0)
     rng = np.random.default_rng(delay_samples + 10 * substeps)
@@ -104,7 +111,7 @@ def test_timing_semantics_equal_python_component(
 def test_component_delay_and_hold():
     """u computed at t_k is applied on [t_{k+d}, t_{k+d+1}); zero before."""
     Ts, d, substeps = 0.02, 2, 5
-    comp = SampledController(EXAMPLE1, "nominal", Ts, d)
+    comp = SampledController(ControllerSettings("nominal", Ts, d))
     comp.initialize(0.0)
     rng = np.random.default_rng(3)
     samples = random_states(rng, 12, box=3.0)
@@ -141,7 +148,7 @@ def test_fmu_state_round_trip(controller_fmu):
 
 
 def test_component_state_round_trip():
-    comp = SampledController(EXAMPLE2, "qp", 0.01, 1)
+    comp = SampledController(ControllerSettings("qp", 0.01, 1, params=EXAMPLE2))
     comp.initialize(0.0)
     states = random_states(np.random.default_rng(5), 30, box=3.0)
     for n, s in enumerate(states[:10]):
@@ -256,12 +263,12 @@ def test_step_longer_than_Ts_refused(controller_fmu):
 
 def test_component_refuses_bad_arguments():
     with pytest.raises(ValueError, match="Ts"):
-        SampledController(Ts=0.0)
+        SampledController(ControllerSettings(Ts=0.0))
     with pytest.raises(ValueError, match="delay_samples"):
-        SampledController(delay_samples=-1)
-    with pytest.raises(ValueError, match="mode"):
-        SampledController(mode="lqr")
-    comp = SampledController(Ts=1e-3)
+        SampledController(ControllerSettings(delay_samples=-1))
+    with pytest.raises(ValueError, match="controller"):
+        SampledController(ControllerSettings(controller="lqr"))
+    comp = SampledController(ControllerSettings(Ts=1e-3))
     comp.initialize(0.0)
     with pytest.raises(ValueError, match="input v must be finite"):
         comp.set_inputs((1.0, 0.0, 0.0, math.nan, 0.0))
@@ -275,7 +282,7 @@ def test_fmpy_validate(controller_fmu):
 
 
 def test_component_logs_entering_unsafe_set(caplog):
-    comp = SampledController(EXAMPLE1, "qp", 1e-3)
+    comp = SampledController(ControllerSettings(Ts=1e-3))
     comp.initialize(0.0)
     with caplog.at_level("WARNING", logger="fmu_controller"):
         for n, s in enumerate(

@@ -26,6 +26,7 @@ from fmu_controller.detour import (
     segment_clearance,
 )
 from fmu_controller.params import EXAMPLE1, EXAMPLE2, ControllerParams
+from fmu_controller.settings import ControllerSettings
 
 ELLIPSE = {
     "center": st.tuples(st.floats(-5, 5), st.floats(-5, 5)),
@@ -35,9 +36,8 @@ ELLIPSE = {
 
 
 def _params(*ellipses) -> ControllerParams:
-    first, *rest = [ellipse_coefficients(*e) for e in ellipses]
-    fields = dict(zip(("h_c0", "h_cx", "h_cy", "h_cxx", "h_cxy", "h_cyy"), first, strict=True))
-    return ControllerParams(H_v=1.0, H_omega=1.0, **fields, extra_obstacles=tuple(rest))
+    obstacles = tuple(ellipse_coefficients(*e) for e in ellipses)
+    return ControllerParams(H_v=1.0, H_omega=1.0, obstacles=obstacles)
 
 
 def _supervisor(params: ControllerParams) -> Supervisor:
@@ -179,7 +179,7 @@ def test_sides_are_kept_across_replans():
 def _sampled_run(scenario, deadlock_mode: int) -> tuple[float, float]:
     """(final rho, min h) of the Python component at the scenario's Ts against an RK4
     plant (10 steps per sample)."""
-    c = SampledController(scenario.params, "qp", scenario.Ts, deadlock_mode=deadlock_mode)
+    c = SampledController(scenario.settings.replace(controller="qp", deadlock_mode=deadlock_mode))
     c.initialize(0.0)
     s, t, min_h = np.array(scenario.initial_state), 0.0, math.inf
     for _ in range(round(scenario.stop_time / scenario.Ts)):
@@ -278,7 +278,7 @@ def test_bad_deadlock_mode_is_refused_naming_it_and_the_range(bad):
     with pytest.raises(ValueError, match=r"parameter deadlock_mode .* 0\.\.1, got"):
         Controller(EXAMPLE1, deadlock_mode=bad)
     with pytest.raises(ValueError, match=r"parameter deadlock_mode .* 0\.\.1, got"):
-        SampledController(EXAMPLE1, deadlock_mode=bad)
+        SampledController(ControllerSettings(deadlock_mode=bad))
 
 
 def test_bad_deadlock_mode_on_the_command_line_exits_2(capsys):

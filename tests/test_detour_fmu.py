@@ -16,7 +16,8 @@ from fmu_helpers import BOOLEANS, REALS, ControllerSlave, Log, instantiate, valu
 from cosim.experiments.obstacles import ellipse_coefficients
 from fmu_controller.component import OUTPUT_NAMES, SampledController
 from fmu_controller.detour import DWELL, MAX_NEST, N_GUARDS, Supervisor
-from fmu_controller.params import COEFFICIENT_NAMES, ControllerParams
+from fmu_controller.params import ControllerParams
+from fmu_controller.settings import ControllerSettings
 
 #: Relative (to 1 + |value|) tolerance of the FMU against the Python component.
 TOL = 1e-9
@@ -32,11 +33,8 @@ def controller_fmu(fmus):
 def keep_out(*ellipses: tuple[tuple[float, float], tuple[float, float]]) -> ControllerParams:
     """The paper's weights with H = I and keep-out ellipses (center, semi-axes) as the
     obstacles, the first one as h."""
-    coefficients = [ellipse_coefficients(center, axes) for center, axes in ellipses]
-    first = {f"h_{n}": c for n, c in zip(COEFFICIENT_NAMES, coefficients[0], strict=True)}
-    return ControllerParams(
-        H_v=1.0, H_omega=1.0, **first, extra_obstacles=tuple(map(tuple, coefficients[1:]))
-    )
+    coefficients = tuple(ellipse_coefficients(center, axes) for center, axes in ellipses)
+    return ControllerParams(H_v=1.0, H_omega=1.0, obstacles=coefficients)
 
 
 def DetourSlave(  # noqa: N802 - used like the class it returns
@@ -73,7 +71,9 @@ def closed_loop(fmu, params, start, Ts, stop, substeps=1, **component) -> dict:
     """FMU and Python component fed the same measured state at every communication point
     of a closed loop driven by the component's outputs; every output compared there.
     Returns the largest difference and the component's target at each sample."""
-    python = SampledController(params, "qp", Ts, deadlock_mode=1, **component)
+    python = SampledController(
+        ControllerSettings(Ts=Ts, deadlock_mode=1, params=params, **component)
+    )
     python.initialize(0.0)
     slave = DetourSlave(fmu, params, Ts, **component)
     h, x = Ts / substeps, list(start)
@@ -170,7 +170,7 @@ def test_fmu_equals_the_python_component_on_a_random_walk(controller_fmu, monkey
         ((-1.0, 2.0), (0.8, 0.5)),
     )
     Ts, rng = DWELL, np.random.default_rng(1)
-    python = SampledController(params, "qp", Ts, deadlock_mode=1)
+    python = SampledController(ControllerSettings(Ts=Ts, deadlock_mode=1, params=params))
     python.initialize(0.0)
     slave = DetourSlave(controller_fmu, params, Ts)
     x = np.array([-6.0, 0.0, 0.0, 0.0, 0.0])
@@ -248,7 +248,7 @@ def test_remedy_off_leaves_the_new_outputs_at_the_goal(controller_fmu):
     """deadlock_mode = 0: detour false, target (0, 0) at every point of a run that would
     take a detour with the remedy on, and every output as the Python component's."""
     params, Ts = ONE, 0.01
-    python = SampledController(params, "qp", Ts)
+    python = SampledController(ControllerSettings(Ts=Ts, params=params))
     python.initialize(0.0)
     slave = DetourSlave(controller_fmu, params, Ts, deadlock_mode=0)
     x = [-6.0, 0.0, 0.0, 0.0, 0.0]
@@ -268,9 +268,10 @@ def test_remedy_never_fails_on_bad_states(controller_fmu):
     """States at and inside the keep-out ellipses (the center: a waypoint from radius 0),
     far away and fast, with a half-plane and a keep-in ellipse among the obstacles that
     are not planned around: the FMU's outputs stay finite and the calls succeed."""
-    params = keep_out(((-3.0, 0.2), (1.5, 2.0)), ((1.0, 1.0), (0.5, 0.5))).replace(
-        extra_obstacles=(
-            ellipse_coefficients((1.0, 1.0), (0.5, 0.5)),
+    params = keep_out(((-3.0, 0.2), (1.5, 2.0)), ((1.0, 1.0), (0.5, 0.5)))
+    params = params.replace(
+        obstacles=(
+            *params.obstacles,
             (10.0, 1.0, 0.0, 0.0, 0.0, 0.0),  # the half-plane x > -10
             (25.0, 0.0, 0.0, -1.0, 0.0, -1.0),  # inside the circle of radius 5
         )

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-from cosim.experiments.sweep import SweepGrid
+from cosim.experiments.sweep import SweepGrid, flat_config
 from cosim.reports.plots import COLORS, FIGURES, Trace, save_figures, u_figure
 from cosim.reports.study import (
     DIVERGED_MARK,
@@ -17,6 +17,7 @@ from cosim.reports.study import (
     write_figures,
 )
 from cosim.reports.study_rows import series
+from fmu_controller.settings import variant_axes
 
 
 def row(ts, d, min_h=0.5, **kw):
@@ -49,16 +50,14 @@ def row(ts, d, min_h=0.5, **kw):
 def test_grid_runs_the_reference_once_and_no_predictor_without_delay():
     configs = SweepGrid(
         scenarios=["example2"],
-        controllers=["qp"],
-        Ts=[0.0, 0.01],
-        delay_samples=[0, 1, 2],
-        margin_modes=[0, 1],
-        predict_delay=[False, True],
+        settings=variant_axes("qp", "qp+margin", "qp+predict")
+        | {"Ts": [0.0, 0.01], "delay_samples": [0, 1, 2]},
     ).configs()
-    refs = [c for c in configs if c.Ts == 0.0]
-    assert len(refs) == 1 and refs[0].delay_samples == 0 and not refs[0].predict_delay
-    sampled = [c for c in configs if c.Ts > 0]
-    assert not [c for c in sampled if c.predict_delay and c.delay_samples == 0]
+    rows = [flat_config(c) for c in configs]
+    refs = [r for r in rows if r["Ts"] == 0.0]
+    assert len(refs) == 1 and refs[0]["delay_samples"] == 0 and not refs[0]["predict_delay"]
+    sampled = [r for r in rows if r["Ts"] > 0]
+    assert not [r for r in sampled if r["predict_delay"] and r["delay_samples"] == 0]
     assert len(sampled) == 2 * (3 + 2)  # margin modes x (d = 0, 1, 2 plain; d = 1, 2 predicted)
 
 

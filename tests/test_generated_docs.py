@@ -78,14 +78,14 @@ def test_write_study_stores_the_data_it_renders_the_page_from(tmp_path, study_da
 def test_study_includes_the_deadlock_remedy(study_data):
     """``blocked``: the paper's QP and ``qp+detour`` over Ts x d and in continuous time, in
     the findings, the tables, the remedy's paragraph and the figures."""
+    from cosim.experiments.goal_benchmark import row_variant
+    from cosim.experiments.sweep import flat_config
     from cosim.reports.study import BLOCKED_SCENARIO, study_configs
     from cosim.reports.study_rows import STUDY_DELAYS, STUDY_TS
 
     blocked = [c for c in study_configs() if c.scenario == BLOCKED_SCENARIO]
-    assert sorted({(c.controller, c.deadlock_mode, c.Ts) for c in blocked if c.Ts == 0}) == [
-        ("qp", 0, 0.0),
-        ("qp", 1, 0.0),
-    ]
+    refs = [flat_config(c) for c in blocked if c.continuous]
+    assert sorted(row_variant(r) for r in refs) == ["qp", "qp+detour"]
     assert len(blocked) == 2 * (1 + len(STUDY_TS) * len(STUDY_DELAYS))
     text = render_data(study_data)
     assert "### The deadlock remedy: `qp+detour`" in text

@@ -31,6 +31,7 @@ from cosim.experiments.goal_benchmark import (
     write_scenarios,
 )
 from cosim.experiments.scenarios import load_scenario
+from cosim.experiments.sweep import flat_config
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_DIR = ROOT / "build" / "fmus"
@@ -113,7 +114,8 @@ def test_scenario_files_load_back_as_the_drawn_scenario(tmp_path):
 def test_grid_of_runs(tmp_path):
     paths = write_scenarios(tmp_path, draw_scenarios(1, 1, seed=0))
     configs = benchmark_configs(paths, Ts=(0.01, 0.02), delays=(0, 1))
-    variants = {(c.Ts, c.delay_samples, row_variant(c.__dict__)) for c in configs}
+    rows = [flat_config(c) for c in configs]
+    variants = {(r["Ts"], r["delay_samples"], row_variant(r)) for r in rows}
     assert (0.0, 0, "qp") in variants and (0.0, 0, "qp+detour") in variants
     assert not any(ts == 0.0 and "margin" in v for ts, _, v in variants)
     assert (0.01, 1, "qp+margin+predict+detour") in variants

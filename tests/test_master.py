@@ -278,6 +278,12 @@ def test_unknown_values_are_refused(pair):
         cosimulate(ComponentSlave(), pair[1], timing(s), controller_values={"nonsense": 1})
 
 
-def test_controller_ts_must_match_the_timing(pair):
-    with pytest.raises(TimingError, match="differs from the sample period"):
-        cosimulate(*pair, Timing(0.1, 0.001, 0.002), controller_values={"Ts": 0.001})
+def test_the_sample_period_is_an_ordinary_controller_setting(pair):
+    """The engine sets no parameter by name: the run passes the scenario's Ts among the
+    controller's values, equal to the sample period of the timing built from it."""
+    for Ts in (1e-3, 0.01, 0.05):
+        s = load_scenario("example1").replace(Ts=Ts, plant_steps_per_sample=5)
+        assert controller_values(s)["Ts"] == timing(s).sample_period == Ts
+    s = load_scenario("example1").replace(Ts=0.002, plant_steps_per_sample=2, stop_time=0.1)
+    result = _run(*pair, s)
+    assert result.complete and result.info["sample_period"] == 0.002

@@ -22,6 +22,7 @@ from cosim.experiments.run import plant_values
 from cosim.experiments.scenarios import load_scenario
 from cosim.experiments.sweep import RunConfig, run_one, run_sweep
 from cosim.fmus import default_fmus
+from fmu_controller.settings import variant_settings
 from fmu_controller.vocabulary import EXAMPLES, MODES
 
 #: Fields of a row that are allowed to differ between the engines.
@@ -38,12 +39,22 @@ def equality_grid() -> list[RunConfig]:
     """Both examples, three controllers, d in {0, 1, 2}, Ts from 1 to 100 ms, latency 0/1,
     and the margin and predictor variants of the QP; 1.5 s each."""
     configs = [
-        RunConfig(sc, ctl, ts, d, (i + d) % 2, stop_time=1.5)
+        RunConfig.of(
+            sc, controller=ctl, Ts=ts, delay_samples=d, latency_steps=(i + d) % 2, stop_time=1.5
+        )
         for sc, ctl, (i, ts), d in product(EXAMPLES, MODES, enumerate((1e-3, 1e-2, 0.1)), (0, 1, 2))
     ]
-    for sc, (mm, pd, d) in product(EXAMPLES, [(1, False, 0), (0, True, 1), (1, True, 2)]):
+    variants = [("qp+margin", 0), ("qp+predict", 1), ("qp+margin+predict", 2)]
+    for sc, (v, d) in product(EXAMPLES, variants):
         configs.append(
-            RunConfig(sc, "qp", 2e-2, d, 1, stop_time=1.5, margin_mode=mm, predict_delay=pd)
+            RunConfig.of(
+                sc,
+                **variant_settings(v),
+                Ts=2e-2,
+                delay_samples=d,
+                latency_steps=1,
+                stop_time=1.5,
+            )
         )
     return configs
 
@@ -71,7 +82,7 @@ def test_native_rows_equal_the_fmpy_rows_on_the_test_grid(paths):
 @pytest.mark.parametrize("coupling, clock", list(product(master.COUPLINGS, master.CLOCKS)))
 def test_native_trajectory_equals_the_fmpy_master_in_every_real(paths, coupling, clock):
     timing = Timing.sampled(2.0, 0.01, 4, latency_steps=1, coupling=coupling, clock=clock)
-    values = {"mode": 2, "delay_samples": 0}
+    values = {"mode": 2, "delay_samples": 0, "Ts": 0.01}
     ref = cosimulate(
         paths["controller"],
         paths["plant"],
@@ -196,7 +207,8 @@ def failing_plant(paths, tmp_path_factory) -> Path:
 def test_fmu_error_mid_run_gives_the_same_failed_row(paths, failing_plant, tmp_path):
     fmus = {"controller": paths["controller"], "plant": str(failing_plant)}
     configs = [
-        RunConfig("example1", "qp", 1e-2, stop_time=1.0, engine=e) for e in ("fmpy", "native")
+        RunConfig.of("example1", controller="qp", Ts=1e-2, stop_time=1.0, engine=e)
+        for e in ("fmpy", "native")
     ]
     rows = [run_one(cfg, fmus) for cfg in configs]
     for row in rows:
@@ -221,7 +233,7 @@ def test_native_batches_on_a_dask_cluster_give_the_local_rows(paths, tmp_path):
 
     run = partial(run_one, fmus=paths)
     configs = [
-        RunConfig("example1", ctl, ts, stop_time=1.0, engine="native")
+        RunConfig.of("example1", controller=ctl, Ts=ts, stop_time=1.0, engine="native")
         for ctl in ("qp", "pmn")
         for ts in (1e-2, 2e-2)
     ]

@@ -47,7 +47,7 @@ def test_eps_outside_zero_mu_refused(value):
 
 
 @given(
-    st.sampled_from([f for f in ControllerParams.__dataclass_fields__ if f != "extra_obstacles"]),
+    st.sampled_from([f for f in ControllerParams.__dataclass_fields__ if f != "obstacles"]),
     st.sampled_from([math.nan, math.inf, -math.inf]),
 )
 def test_non_finite_refused(name, value):
@@ -87,15 +87,18 @@ def test_obstacles_limits_and_their_public_names():
     public = two.as_public_dict()
     assert public["n_obstacles"] == 2 and public["h2_c0"] == 4.0 and public["h1_cyy"] == -8.0
     assert EXAMPLE1.with_public(public) == two  # the public names round-trip
-    assert EXAMPLE1.with_public({"h_c0": 2.0}).h_c0 == 2.0  # the one-obstacle form
+    assert EXAMPLE1.with_public({"h_c0": 2.0}).obstacles[0][0] == 2.0  # the one-obstacle form
+    assert EXAMPLE1.with_public({"h1_c0": 2.0}) == EXAMPLE1.with_public({"h_c0": 2.0})
     with pytest.raises(ValueError, match="h3_c0 belongs to obstacle 3 but n_obstacles = 2"):
         two.with_public({"h3_c0": 1.0})
     with pytest.raises(ValueError, match="obstacle 2 of n_obstacles = 2 has no h2_c0"):
         EXAMPLE1.with_public({"n_obstacles": 2})
     with pytest.raises(ValueError, match=r"n_obstacles .* must be in 1\.\.8, got 9"):
-        EXAMPLE1.replace(extra_obstacles=((1.0,) * 6,) * 8)
+        EXAMPLE1.replace(obstacles=((1.0,) * 6,) * 9)
+    with pytest.raises(ValueError, match=r"n_obstacles .* must be in 1\.\.8, got 0"):
+        EXAMPLE1.replace(obstacles=())
     with pytest.raises(ValueError, match="parameter h2_cx must be finite"):
-        EXAMPLE1.replace(extra_obstacles=((1.0, math.nan, 0.0, 0.0, 0.0, 0.0),))
+        EXAMPLE1.replace(obstacles=(*EXAMPLE1.obstacles, (1.0, math.nan, 0.0, 0.0, 0.0, 0.0)))
     with pytest.raises(ValueError, match=r"u1_max .* must be >= 0"):
         EXAMPLE1.replace(u1_max=-1.0)
     assert not EXAMPLE1.has_limits and EXAMPLE1.replace(u2_max=50.0).has_limits

@@ -11,6 +11,7 @@ from cosim.experiments.sweep import RunConfig, run_one
 from fmu_controller.component import predict_state
 from fmu_controller.controllers import Controller
 from fmu_controller.params import EXAMPLE1, EXAMPLE2
+from fmu_controller.settings import ControllerSettings
 
 
 def _hold(state, u, T, n=41):
@@ -96,9 +97,17 @@ def test_robust_variant_keeps_h_positive_where_plain_qp_fails(
     fmus, scenario, Ts, d, margin, predict
 ):
     stop = 8.0
-    plain = run_one(RunConfig(scenario, "qp", Ts, d, stop_time=stop))
+    plain = run_one(RunConfig.of(scenario, controller="qp", Ts=Ts, delay_samples=d, stop_time=stop))
     robust = run_one(
-        RunConfig(scenario, "qp", Ts, d, stop_time=stop, margin_mode=margin, predict_delay=predict)
+        RunConfig.of(
+            scenario,
+            controller="qp",
+            Ts=Ts,
+            delay_samples=d,
+            stop_time=stop,
+            margin_mode=margin,
+            predict_delay=predict,
+        )
     )
     assert plain["violated"] and plain["min_h"] < 0
     assert not robust["violated"] and robust["min_h"] > 0 and robust["complete"]
@@ -109,7 +118,7 @@ def test_bad_robust_options_refused():
     from fmu_controller.component import SampledController
 
     with pytest.raises(ValueError, match=r"margin_mode \(0: the paper.s QP.* must be in 0\.\.1"):
-        SampledController(margin_mode=2)
+        SampledController(ControllerSettings(margin_mode=2))
     with pytest.raises(ValueError, match="margin_hold must be finite and >= 0"):
         Controller(EXAMPLE1, "qp", margin_hold=-1.0)
     sc = load_scenario("example1")

@@ -22,7 +22,7 @@ def convergence(fmus):
     ref_h = ref.summary()["min_h"]
     errors, h_errors = [], []
     for ts in TS:
-        cfg = RunConfig("example1", "qp", ts, stop_time=STOP)
+        cfg = RunConfig.of("example1", controller="qp", Ts=ts, stop_time=STOP)
         run = run_scenario(cfg.scenario_object())
         assert run.t[-1] == pytest.approx(STOP)
         errors.append(np.max(np.abs(run.states[-1] - ref.states[-1])))
@@ -47,14 +47,14 @@ def test_min_h_converges_to_reference(convergence):
 
 @pytest.mark.parametrize("scenario", ["example1", "example2"])
 def test_qp_keeps_h_positive_at_1_ms_without_delay(fmus, scenario):
-    row = run_one(RunConfig(scenario, "qp", 1e-3))
+    row = run_one(RunConfig.of(scenario, controller="qp", Ts=1e-3))
     assert row["complete"] and not row["violated"] and row["min_h"] > 0.05
 
 
 def test_violation_between_two_samples_is_detected(fmus):
     """Example 2, QP, Ts = 100 ms, d = 2: h > 0 at every sample instant, yet the plant,
     observed every 1 ms, crosses h = 0 inside a hold interval."""
-    row = run_one(RunConfig("example2", "qp", 0.1, delay_samples=2))
+    row = run_one(RunConfig.of("example2", controller="qp", Ts=0.1, delay_samples=2))
     assert row["min_h_samples"] > 0 > row["min_h"]
     assert row["violated"] and row["t_violation"] is not None
     k = row["t_violation"] / 0.1

@@ -60,7 +60,7 @@ def test_every_key_the_parser_accepts_is_on_the_page():
     keys = {
         *scenarios._TOP_KEYS,
         *scenarios._LIMIT_KEYS,
-        *scenarios._SAMPLING_DEFAULTS,
+        *scenarios._SAMPLING_KEYS,
         *scenarios.REGION_KEYS,
         *STATE_NAMES,
         *COEFFICIENT_NAMES,

@@ -163,10 +163,20 @@ def test_unknown_name_and_unreadable_or_invalid_file(tmp_path):
 
 
 def test_scenario_constructed_in_code_is_validated():
-    s = Scenario("a", 1.0, "qp", (1.0, 0.0, 0.0, 0.0, 0.0))
+    s = Scenario("a", 1.0, (1.0, 0.0, 0.0, 0.0, 0.0))
     assert s.source is None and math.isclose(s.params.h(1.0, 0.0), 2.0)
+    assert s.controller == s.settings.controller == "qp" and s.Ts == s.settings.Ts
     with pytest.raises(ValueError, match="5 components"):
-        Scenario("a", 1.0, "qp", (1.0, 0.0))
+        Scenario("a", 1.0, (1.0, 0.0))
+    with pytest.raises(ValueError, match="settings must be a ControllerSettings"):
+        Scenario("a", 1.0, (1.0, 0.0, 0.0, 0.0, 0.0), settings="qp")
+    with pytest.raises(AttributeError, match="no attribute 'Tss'"):
+        _ = s.Tss
+    with pytest.raises(ValueError, match="unknown scenario field"):
+        s.replace(Tss=1.0)
+    assert s.replace(Ts=0.01, delay_samples=2).settings == s.settings.replace(
+        Ts=0.01, delay_samples=2
+    )
 
 
 @pytest.mark.parametrize(

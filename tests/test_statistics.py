@@ -75,7 +75,7 @@ def small_study(monkeypatch):
     """A small grid: two sample periods, d = 0, one variant."""
     monkeypatch.setattr(statistics, "STATS_TS", (2e-2, 1e-1))
     monkeypatch.setattr(statistics, "STATS_DELAYS", (0,))
-    monkeypatch.setattr(statistics, "STATS_VARIANTS", (("qp", 0, False),))
+    monkeypatch.setattr(statistics, "STATS_VARIANTS", ("qp",))
 
 
 def test_interrupted_statistical_study_resumes_from_its_cache(small_study, fmus, tmp_path, capsys):

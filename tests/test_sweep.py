@@ -17,9 +17,7 @@ from cosim.reports.study import prepare_runner, write_figures, write_sweep
 def test_grid_is_the_cartesian_product_with_random_ics():
     grid = SweepGrid(
         scenarios=["example1"],
-        controllers=["qp", "pmn"],
-        Ts=[1e-3, 1e-2],
-        delay_samples=[0, 1],
+        settings={"controller": ["qp", "pmn"], "Ts": [1e-3, 1e-2], "delay_samples": [0, 1]},
         random_ics=2,
         seed=3,
     )
@@ -35,7 +33,7 @@ def test_grid_is_the_cartesian_product_with_random_ics():
 
 def test_plant_grid_is_finer_than_Ts():
     for ts, n in [(5e-4, 4), (1e-3, 4), (2e-3, 4), (1e-2, 10), (0.1, 100)]:
-        assert RunConfig("example1", "qp", ts).plant_steps_per_sample() == n
+        assert RunConfig("example1").plant_steps_per_sample(ts) == n
 
 
 def test_bad_configuration_is_refused_before_running(tmp_path, capsys):
@@ -56,14 +54,15 @@ class Counting:
     def __call__(self, cfg: RunConfig) -> dict:
         with self.lock:
             self.calls += 1
-        if cfg.Ts in self.fail:
-            raise RuntimeError(f"boom at Ts = {cfg.Ts}")
+        values = cfg.setting_values
+        if values["Ts"] in self.fail:
+            raise RuntimeError(f"boom at Ts = {values['Ts']}")
         return {
             "scenario": cfg.scenario,
-            "controller": cfg.controller,
-            "Ts": cfg.Ts,
-            "delay_samples": cfg.delay_samples,
-            "min_h": cfg.Ts,
+            "controller": values["controller"],
+            "Ts": values["Ts"],
+            "delay_samples": values["delay_samples"],
+            "min_h": values["Ts"],
             "violated": False,
             "converged": True,
             "t_rho_001": 1.0,
@@ -72,7 +71,7 @@ class Counting:
 
 def test_cache_and_resume(tmp_path):
     configs = SweepGrid(
-        scenarios=["example1"], controllers=["qp"], Ts=[1e-3, 2e-3, 5e-3, 1e-2]
+        scenarios=["example1"], settings={"controller": ["qp"], "Ts": [1e-3, 2e-3, 5e-3, 1e-2]}
     ).configs()
     run = Counting(fail=[5e-3])
     with ThreadPoolExecutor(2) as ex:
@@ -88,7 +87,10 @@ def test_cache_and_resume(tmp_path):
     assert second.cached == 3 and [r["Ts"] for r in second.rows] == [1e-3, 2e-3, 5e-3, 1e-2]
     # another configuration or FMU version is another key
     assert configs[0].key("a") != configs[0].key("b")
-    assert configs[0].key() != RunConfig("example1", "qp", 1e-3, delay_samples=1).key()
+    assert (
+        configs[0].key()
+        != RunConfig.of("example1", controller="qp", Ts=1e-3, delay_samples=1).key()
+    )
 
 
 @pytest.fixture(scope="module")
@@ -100,9 +102,7 @@ def test_real_sweep_in_processes_writes_rows_and_figures(runner, tmp_path):
     run, versions = runner
     configs = SweepGrid(
         scenarios=["example2"],
-        controllers=["qp"],
-        Ts=[1e-2, 2e-2],
-        delay_samples=[0, 1],
+        settings={"controller": ["qp"], "Ts": [1e-2, 2e-2], "delay_samples": [0, 1]},
         stop_time=3.0,
     ).configs()
     result = run_sweep(
@@ -129,7 +129,9 @@ def test_dask_local_cluster_executor_gives_the_same_rows(runner, tmp_path):
     distributed = pytest.importorskip("distributed")
     run, versions = runner
     configs = SweepGrid(
-        scenarios=["example1"], controllers=["qp", "nominal"], Ts=[2e-2], stop_time=2.0
+        scenarios=["example1"],
+        settings={"controller": ["qp", "nominal"], "Ts": [2e-2]},
+        stop_time=2.0,
     ).configs()
     local = run_sweep(
         configs, tmp_path / "local", jobs=1, run=run, versions=versions, progress=False

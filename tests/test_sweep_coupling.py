@@ -23,7 +23,7 @@ TS = 0.01
 def jacobi_run(fmus, tmp_path_factory) -> dict:
     """summary.json of ``cosim run --coupling jacobi`` on the sweep's grid."""
     out = tmp_path_factory.mktemp("run")
-    steps = RunConfig("example2", "qp", TS).plant_steps_per_sample()
+    steps = RunConfig("example2").plant_steps_per_sample(TS)
     run = ["run", *ARGS, "--ts", str(TS), "--plant-steps-per-sample", str(steps)]
     assert main([*run, "--coupling", "jacobi", "--no-figures", "--out", str(out)]) == 0
     return json.loads((out / "summary.json").read_text())
@@ -38,7 +38,9 @@ def test_jacobi_sweep_row_equals_cosim_run(jacobi_run, tmp_path):
 
 
 def test_native_engine_takes_the_coupling(jacobi_run, fmus):
-    config = RunConfig("example2", "qp", TS, stop_time=3.0, engine="native", coupling="jacobi")
+    config = RunConfig.of(
+        "example2", controller="qp", Ts=TS, stop_time=3.0, engine="native", coupling="jacobi"
+    )
     row = run_one(config)
     assert {k: row[k] for k in SUMMARY_KEYS} == {k: jacobi_run[k] for k in SUMMARY_KEYS}
     gauss_seidel = run_one(replace(config, coupling="gauss-seidel"))
@@ -46,9 +48,11 @@ def test_native_engine_takes_the_coupling(jacobi_run, fmus):
 
 
 def test_coupling_is_in_the_cache_key_and_checked():
-    grid = SweepGrid(scenarios=["example1"], controllers=["qp"], Ts=[TS], coupling="jacobi")
+    grid = SweepGrid(
+        scenarios=["example1"], settings={"controller": ["qp"], "Ts": [TS]}, coupling="jacobi"
+    )
     (jacobi,) = grid.configs()
     assert jacobi.coupling == "jacobi"
-    assert jacobi.key() != RunConfig("example1", "qp", TS).key()
+    assert jacobi.key() != RunConfig.of("example1", controller="qp", Ts=TS).key()
     with pytest.raises(ValueError, match="coupling must be one of gauss-seidel, jacobi"):
-        RunConfig("example1", "qp", TS, coupling="both")
+        RunConfig.of("example1", controller="qp", Ts=TS, coupling="both")

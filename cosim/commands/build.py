@@ -103,12 +103,14 @@ def add_validate(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_architecture(args: argparse.Namespace) -> int:
-    """The layer table, the import-graph figures and every problem; --graph draws the graph."""
-    from cosim import architecture
+    """The layer table, the import-graph figures, every problem and where each controller
+    setting is spelled; --graph draws the graph."""
+    from cosim import architecture, spelling
 
     graph = architecture.scan(args.root)
     print(architecture.table(), end="\n\n")
     print("\n".join(architecture.report(graph)))
+    print("\n".join(spelling.report(args.root)))
     if args.graph:
         print(f"wrote {architecture.draw(graph, args.graph)}")
     return 1 if args.check and not architecture.clean(graph) else 0

@@ -4,58 +4,80 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-from fmu_controller.vocabulary import MODES
+from fmu_controller.settings import SETTING, SETTINGS
 
-#: Scenario fields a command's options override: {Scenario field: argparse dest}.
-SCENARIO_OPTIONS = {
-    "controller": "controller",
-    "Ts": "ts",
-    "delay_samples": "delay_samples",
-    "latency_steps": "latency_steps",
-    "plant_steps_per_sample": "plant_steps_per_sample",
-    "stop_time": "stop_time",
-    "margin_mode": "margin_mode",
-    "predict_delay": "predict_delay",
-    "deadlock_mode": "deadlock_mode",
-}
+#: Scenario fields besides the controller settings that a command's options override.
+SCENARIO_OPTIONS = ("latency_steps", "plant_steps_per_sample", "stop_time")
 
 
-def add_deadlock_mode(p: argparse.ArgumentParser, many: bool = False) -> None:
-    """``--deadlock-mode``: one value (run, reference) or several (sweep axis)."""
-    help_text = (
-        "deadlock remedy: 0 the paper's CLF about the goal, 1 detour waypoints around "
-        "keep-out ellipses (docs/theory.md, section 7)"
-    )
-    if many:
-        p.add_argument(
-            "--deadlock-mode",
-            nargs="+",
-            type=int,
-            choices=(0, 1),
-            default=[0],
-            help=help_text + "; several values: one run each (default: 0)",
-        )
-    else:
-        p.add_argument(
-            "--deadlock-mode",
-            type=int,
-            choices=(0, 1),
-            help=help_text + " (default: the scenario's)",
-        )
+def add_settings(
+    p: argparse.ArgumentParser,
+    *,
+    many: bool = False,
+    only: Sequence[str] | None = None,
+    defaults: Mapping[str, Sequence[Any]] | None = None,
+) -> None:
+    """One option per controller setting (``fmu_controller.settings``: ``--controller``,
+    ``--ts``, ``--delay-samples`` ...), its type, choices and help from the setting.
+
+    ``many``: each takes several values (a sweep axis), default ``defaults[name]`` or the
+    setting's default; else one value, default the scenario's. ``only``: these settings.
+    The value lands in ``args.<setting name>`` (``args.Ts``).
+    """
+    for s in SETTINGS:
+        if only is not None and s.name not in only:
+            continue
+        if s.choices is not None:
+            kind: dict[str, Any] = {"choices": s.choices}
+        elif s.bounds is None:  # a Boolean: 0/1 as an axis, a flag alone
+            kind = {"type": int, "choices": (0, 1)} if many else {"action": "store_true"}
+        elif s.bounds.integer and s.bounds.high is not None and s.bounds.high - s.bounds.low <= 9:
+            kind = {"type": int, "choices": range(int(s.bounds.low), int(s.bounds.high) + 1)}
+        elif s.bounds.integer:
+            kind = {"type": int, "metavar": "N"}
+        else:
+            kind = {"type": float, "metavar": "X"}
+        if many:
+            shown = (defaults or {}).get(s.name, [s.default])
+            default = " ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in shown)
+            extra = {"nargs": "+", "default": list(shown)}
+            note = f"; several values: one run each (default: {default})"
+        else:
+            extra, note = {"default": None}, " (default: the scenario's)"
+        help_text = f"{s.description}; {s.requirement()}{note}".replace("%", "%%")
+        p.add_argument(s.option, dest=s.name, help=help_text, **kind, **extra)
+
+
+def setting_axes(args: argparse.Namespace) -> dict[str, list[Any]]:
+    """The sweep axes of the setting options a command has (``add_settings(many=True)``)."""
+    return {s.name: list(getattr(args, s.name)) for s in SETTINGS if hasattr(args, s.name)}
+
+
+def check_setting_axes(args: argparse.Namespace, names: Sequence[str]) -> str | None:
+    """The first value of the options ``names`` out of its setting's range, as a message
+    naming the option; None if all are fine."""
+    for name in names:
+        s = SETTING[name]
+        for value in getattr(args, name):
+            try:
+                s.check(value)
+            except ValueError as exc:
+                return f"{s.option}: {exc}"
+    return None
 
 
 def scenario_from_args(args: argparse.Namespace):
-    """``args.scenario`` loaded, with every override the command has: the options of
-    SCENARIO_OPTIONS it defines and sets (None: not given) and ``--param NAME=VALUE``."""
+    """``args.scenario`` loaded, with every override the command has: its setting options
+    (``add_settings``), SCENARIO_OPTIONS it defines and sets (None: not given) and
+    ``--param NAME=VALUE``."""
     from cosim.experiments.scenarios import load_scenario
 
-    changes: dict = {
-        field: getattr(args, dest)
-        for field, dest in SCENARIO_OPTIONS.items()
-        if getattr(args, dest, None) is not None
-    }
+    names = [*(s.name for s in SETTINGS), *SCENARIO_OPTIONS]
+    changes: dict = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
     overrides = dict(parse_assignment(a) for a in getattr(args, "param", ()))
     if overrides:
         changes["params"] = overrides
@@ -145,9 +167,7 @@ def coupling_options(args: argparse.Namespace) -> dict[str, str]:
 
 def add_export_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", required=True, help="example1, example2 or a TOML file")
-    p.add_argument("--controller", choices=MODES, help="controller (default: the scenario's)")
-    p.add_argument("--ts", type=float, help="controller sample period Ts in s")
-    p.add_argument("--delay-samples", type=int, help="controller delay d in samples (>= 0)")
+    add_settings(p)
     p.add_argument(
         "--plant-steps-per-sample", type=int, help="communication steps per sample N: h = Ts / N"
     )

@@ -6,8 +6,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from cosim.commands.common import add_fmu_dir, fail
+from cosim.commands.common import add_fmu_dir, add_settings, check_setting_axes, fail
+from fmu_controller.settings import SETTING
 
+#: The sampled runs' axes (continuous time is always run besides).
+TIMING = ("Ts", "delay_samples")
 #: Allowed range of --n and of the obstacle counts (0: the control group).
 MAX_OBSTACLES_DRAWN = 3
 
@@ -21,12 +24,9 @@ def _check(args: argparse.Namespace) -> str | None:
     bad = [k for k in args.obstacles if not 0 <= k <= MAX_OBSTACLES_DRAWN]
     if bad:
         return f"--obstacles must be integers in 0..{MAX_OBSTACLES_DRAWN}, got {bad[0]}"
-    bad_ts = [t for t in args.ts if not t > 0.0]
-    if bad_ts:
-        return f"--ts must be sample periods > 0 s (continuous time is always run), got {bad_ts[0]}"
-    bad_d = [d for d in args.delay_samples if d < 0]
-    if bad_d:
-        return f"--delay-samples must be integers >= 0, got {bad_d[0]}"
+    bad = check_setting_axes(args, TIMING)
+    if bad:
+        return bad + " (continuous time is always run)"
     if args.stop_time is not None and not args.stop_time > 0.0:
         return f"--stop-time must be > 0 s, got {args.stop_time}"
     if args.jobs is not None and args.jobs < 1:
@@ -47,8 +47,8 @@ def reproducing_argv(args: argparse.Namespace) -> list[str]:
 
     argv = ["cosim", "benchmark-goal", "--n", str(args.n), "--obstacles"]
     argv += [str(k) for k in dict.fromkeys(args.obstacles)]
-    argv += ["--ts", *(f"{t:g}" for t in args.ts), "--delay-samples"]
-    argv += [str(d) for d in dict.fromkeys(args.delay_samples)]
+    argv += [SETTING["Ts"].option, *(f"{t:g}" for t in args.Ts)]
+    argv += [SETTING["delay_samples"].option, *map(str, dict.fromkeys(args.delay_samples))]
     if args.variants is not None:
         argv += ["--variants", *args.variants]
     argv += ["--seed", str(args.seed), "--stop-time", f"{args.stop_time or STOP_TIME:g}"]
@@ -89,7 +89,7 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
             out,
             n=args.n,
             obstacles=list(dict.fromkeys(args.obstacles)),
-            Ts=args.ts,
+            Ts=args.Ts,
             delays=list(dict.fromkeys(args.delay_samples)),
             variants=args.variants,
             seed=args.seed,
@@ -150,20 +150,8 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         help=f"obstacle counts in the way, 0..{MAX_OBSTACLES_DRAWN} (0: the control group, "
         "one far-away obstacle; default: 1 2)",
     )
-    p.add_argument(
-        "--ts",
-        nargs="+",
-        type=float,
-        default=list(DEFAULT_TS),
-        help="sample periods of the sampled runs in s (> 0; continuous time is always run; "
-        f"default: {' '.join(f'{t:g}' for t in DEFAULT_TS)})",
-    )
-    p.add_argument(
-        "--delay-samples",
-        nargs="+",
-        type=int,
-        default=list(DEFAULT_DELAYS),
-        help=f"delays d in samples (>= 0; default: {' '.join(map(str, DEFAULT_DELAYS))})",
+    add_settings(
+        p, many=True, only=TIMING, defaults={"Ts": DEFAULT_TS, "delay_samples": DEFAULT_DELAYS}
     )
     p.add_argument(
         "--variants",

@@ -8,14 +8,14 @@ from pathlib import Path
 
 from cosim.commands.common import (
     add_coupling_options,
-    add_deadlock_mode,
     add_fmu_dir,
+    add_settings,
     coupling_options,
     fail,
     parse_assignment,
     scenario_from_args,
 )
-from fmu_controller.vocabulary import MODES
+from fmu_controller.settings import SETTINGS
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
@@ -85,12 +85,7 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
         required=True,
         help="shipped scenario name (example1, example2) or a TOML file",
     )
-    p.add_argument(
-        "--controller",
-        choices=MODES,
-        help="controller (default: the scenario's)",
-    )
-    add_deadlock_mode(p)
+    add_settings(p, only=[s.name for s in SETTINGS if not s.sampled])
     p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
     p.add_argument(
         "--param",
@@ -176,22 +171,7 @@ def add_run(subparsers: argparse._SubParsersAction) -> None:
         "run", help="co-simulate the controller FMU against the plant FMU (fmpy)"
     )
     p.add_argument("--scenario", required=True, help="example1, example2 or a TOML file")
-    p.add_argument("--controller", choices=MODES, help="controller (default: the scenario's)")
-    p.add_argument("--ts", type=float, help="controller sample period Ts in s")
-    p.add_argument("--delay-samples", type=int, help="controller delay d in samples (>= 0)")
-    p.add_argument(
-        "--margin-mode",
-        type=int,
-        choices=(0, 1),
-        help="CBF margin: 0 off, 1 the sampled-data margin (QP only; default: the scenario's)",
-    )
-    add_deadlock_mode(p)
-    p.add_argument(
-        "--predict-delay",
-        action="store_true",
-        default=None,
-        help="predict the state d Ts ahead to compensate the delay (needs d > 0)",
-    )
+    add_settings(p)
     p.add_argument(
         "--latency-steps", type=int, help="transport latency L (controller to plant) in steps h"
     )

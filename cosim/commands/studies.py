@@ -7,30 +7,31 @@ import sys
 from pathlib import Path
 
 from cosim.commands.common import (
-    add_deadlock_mode,
     add_engine_options,
     add_fmu_dir,
+    add_settings,
     fail,
+    setting_axes,
 )
+from fmu_controller.settings import SETTINGS
 from fmu_controller.vocabulary import EXAMPLES, MODES
+
+#: Default sample periods of ``cosim sweep`` (s; 0 is the continuous-time reference).
+SWEEP_TS = (1e-3, 1e-2)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """A grid of co-simulations: sweep.csv, sweep.json and figures into ``args.out``."""
-    from cosim.engine.master import COUPLINGS
+    from cosim.engine.timing import COUPLINGS
     from cosim.experiments.sweep import BATCH_SIZE, ENGINES, SweepGrid, run_sweep
-    from cosim.reports.study import prepare_runner, write_figures, write_sweep
+    from cosim.reports.study import prepare_runner
+    from cosim.reports.sweep_outputs import write_sweep_outputs
 
     grid = SweepGrid(
         scenarios=args.scenario,
-        controllers=args.controller,
-        Ts=args.ts,
-        delay_samples=args.delay_samples,
+        settings=setting_axes(args),
         latency_steps=args.latency_steps,
         eps=args.eps or (None,),
-        margin_modes=args.margin_mode,
-        predict_delay=[bool(p) for p in args.predict_delay],
-        deadlock_modes=args.deadlock_mode,
         random_ics=args.random_ics,
         seed=args.seed,
         stop_time=args.stop_time,
@@ -46,9 +47,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         print(f"cosim sweep: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
+    cache = args.cache or out / "cache"
     result = run_sweep(
         configs,
-        args.cache or out / "cache",
+        cache,
         jobs=args.jobs,
         progress=not args.quiet,
         versions=versions,
@@ -56,8 +58,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         batch_size=args.batch_size or BATCH_SIZE[grid.engine],
         run_timeout=args.run_timeout,
     )
-    write_sweep(out, result.rows)
-    write_figures(out, result.rows)
+    write_sweep_outputs(out, result.rows, cache)  # the figures drawn again only if changed
     print(
         f"{len(result.rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
         f"{result.wall_time_s:.1f} s -> {out / 'sweep.csv'}"
@@ -75,27 +76,7 @@ def add_sweep(subparsers: argparse._SubParsersAction) -> None:
         default=list(EXAMPLES),
         help="scenarios: shipped names or TOML files (default: example1 example2)",
     )
-    p.add_argument(
-        "--controller",
-        nargs="+",
-        choices=MODES,
-        default=list(MODES),
-        help="controllers (default: all three)",
-    )
-    p.add_argument(
-        "--ts",
-        nargs="+",
-        type=float,
-        default=[1e-3, 1e-2],
-        help="sample periods in s (0 = continuous-time reference)",
-    )
-    p.add_argument(
-        "--delay-samples",
-        nargs="+",
-        type=int,
-        default=[0],
-        help="controller delays d in samples (default: 0)",
-    )
+    add_settings(p, many=True, defaults={"controller": MODES, "Ts": SWEEP_TS})
     p.add_argument(
         "--latency-steps",
         nargs="+",
@@ -104,22 +85,6 @@ def add_sweep(subparsers: argparse._SubParsersAction) -> None:
         help="transport latencies L in communication steps (default: 0)",
     )
     p.add_argument("--eps", nargs="+", type=float, help="eps values (default: the scenario's)")
-    p.add_argument(
-        "--margin-mode",
-        nargs="+",
-        type=int,
-        default=[0],
-        help="CBF margin modes: 0 off, 1 the sampled-data margin (QP only; default: 0)",
-    )
-    p.add_argument(
-        "--predict-delay",
-        nargs="+",
-        type=int,
-        choices=(0, 1),
-        default=[0],
-        help="1: predict the state d Ts ahead (runs with d > 0 only; default: 0)",
-    )
-    add_deadlock_mode(p, many=True)
     p.add_argument(
         "--random-ics",
         type=int,
@@ -198,6 +163,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def add_study(subparsers: argparse._SubParsersAction) -> None:
+    from cosim.reports.study_rows import STUDY_DELAYS, STUDY_TS
+
     p = subparsers.add_parser("study", help="the sample-rate study: sweep + docs page")
     p.add_argument("--out", default="out/study", help="sweep.csv, sweep.json, cache")
     p.add_argument(
@@ -243,13 +210,12 @@ def add_study(subparsers: argparse._SubParsersAction) -> None:
         help="the study of these scenarios (shipped names or TOML files) instead: OUT/study.md "
         "with its figures (OUT/figures) and data (OUT/sweep.json, OUT/study.json)",
     )
-    p.add_argument(
-        "--controller", nargs="+", default=["qp"], help="with --scenario: controllers (qp)"
+    add_settings(
+        p,
+        many=True,
+        only=("controller", "Ts", "delay_samples"),
+        defaults={"controller": ["qp"], "Ts": STUDY_TS, "delay_samples": STUDY_DELAYS},
     )
-    p.add_argument(
-        "--ts", nargs="+", type=float, help="with --scenario: sample periods (s; the study's)"
-    )
-    p.add_argument("--delay-samples", nargs="+", type=int, help="with --scenario: delays d (0 1 2)")
     p.add_argument(
         "--variants",
         nargs="+",
@@ -267,8 +233,6 @@ def _user_study(args: argparse.Namespace) -> int:
     """``cosim study --scenario FILE...``: the sweep of those scenarios and OUT/study.md."""
     from cosim.experiments.sweep import BATCH_SIZE, ENGINES, run_sweep
     from cosim.reports.study import (
-        STUDY_DELAYS,
-        STUDY_TS,
         prepare_runner,
         sweep_configs,
         write_report,
@@ -280,8 +244,8 @@ def _user_study(args: argparse.Namespace) -> int:
         configs = sweep_configs(
             args.scenario,
             args.controller,
-            args.ts or STUDY_TS,
-            args.delay_samples if args.delay_samples is not None else STUDY_DELAYS,
+            args.Ts,
+            args.delay_samples,
             args.variants,
             engine,
             args.stop_time,
@@ -348,7 +312,7 @@ def _statistical_study(args: argparse.Namespace) -> int:
     run, versions = prepare_runner(args.fmu_dir)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    keep = ("scenario", "controller", "margin_mode", "predict_delay", "Ts", "delay_samples")
+    keep = ("scenario", *(s.name for s in SETTINGS))
     keep += ("violated", "complete", "converged", "undesirable_equilibrium", "stuck", "t_rho_001")
     rows: list[dict] = []
     with (out / "statistics.jsonl").open("w", encoding="utf-8") as stream:
@@ -441,7 +405,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     try:
         run_demo(
             args.out,
-            periods=args.ts,
+            periods=args.Ts,
             fmu_dir=args.fmu_dir,
             jobs=args.jobs,
             stop_time=args.stop_time,
@@ -456,13 +420,7 @@ def add_demo(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("demo", help="the demo: out/report.md")
     p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument(
-        "--ts",
-        nargs="+",
-        type=float,
-        default=list(DEMO_PERIODS),
-        help="sample periods in s (multiples of 1 ms)",
-    )
+    add_settings(p, many=True, only=("Ts",), defaults={"Ts": DEMO_PERIODS})
     add_fmu_dir(p)
     p.add_argument("--jobs", type=int, help="processes for the references")
     p.add_argument("--stop-time", type=float, help="shorter runs (default: the scenarios')")

@@ -212,9 +212,8 @@ def cosimulate(
     controller, plant : Slave or path
         Participants, or ``.fmu`` paths (loaded here and closed at the end).
     timing : Timing
-        Grid, sample period and latency. If the controller has a parameter ``Ts`` it
-        is set to ``timing.sample_period`` (an explicit, different ``Ts`` in
-        ``controller_values`` is an error).
+        Grid, sample period and latency. The controller's own sample period is one of
+        its ``controller_values``, like any other parameter: the caller sets both.
     controller_values, plant_values : mapping, optional
         Parameters and start values set before initialization, by variable name
         (e.g. the controller's ``mode``, ``delay_samples``, the plant's initial state
@@ -244,14 +243,6 @@ def cosimulate(
             slaves.append(slave)
         ctl, plt = slaves
         links = connections(ctl, plt)
-        if "Ts" in ctl.parameters:
-            given = cvalues.get("Ts", timing.sample_period)
-            if abs(float(given) - timing.sample_period) > MULTIPLE_RTOL * timing.sample_period:
-                raise TimingError(
-                    f"controller parameter Ts = {given:g} s differs from the sample period "
-                    f"{timing.sample_period:g} s of the timing"
-                )
-            cvalues["Ts"] = timing.sample_period
         ctl.setup(timing.start_time, cvalues)
         plt.setup(timing.start_time, dict(plant_values or {}))
         rows = timing.n_steps + 1

@@ -12,16 +12,17 @@ from fmu_controller.component import (
     OUTPUT_NAMES,
     SampledController,
 )
-from fmu_controller.params import COMPONENT_BOUNDS, COMPONENT_DEFAULTS, EXAMPLE1, PUBLIC_NAMES
-from fmu_controller.vocabulary import MODES, STATE_NAMES
+from fmu_controller.params import PUBLIC_NAMES
+from fmu_controller.settings import COMPONENT_DEFAULTS, ControllerSettings
+from fmu_controller.vocabulary import STATE_NAMES
 
 
 class ComponentSlave(Slave):
     """The Python ``SampledController`` as a drop-in replacement of the controller FMU.
 
-    It takes the controller FMU's parameters by their FMU names (``mode`` as 0/1/2,
-    ``Ts``, ``delay_samples``, ``lambda``, ``k_rho``, ...) and records the same
-    variables under the same names, so ``cosimulate`` gives identical results with
+    It takes the controller FMU's parameters by their FMU names
+    (``ControllerSettings.fmu_values``: ``mode`` as 0/1/2, ``Ts``, ``lambda``, ...) and
+    records the same variables under the same names, so ``cosimulate`` gives identical results with
     either (to rounding: the C and Python kernels).
     """
 
@@ -48,19 +49,8 @@ class ComponentSlave(Slave):
                 f"{self.label} has no parameter(s) {', '.join(map(repr, unknown))}; "
                 f"parameters are {', '.join(self.parameters)}"
             )
-        given = COMPONENT_DEFAULTS | {k: v for k, v in values.items() if k in COMPONENT_DEFAULTS}
-        mode = COMPONENT_BOUNDS["mode"].check("mode", given["mode"])
-        params = EXAMPLE1.with_public({k: v for k, v in values.items() if k in PUBLIC_NAMES})
-        self.component = SampledController(
-            params,
-            MODES[mode],
-            float(given["Ts"]),
-            int(given["delay_samples"]),
-            solver=self.solver,
-            margin_mode=int(given["margin_mode"]),
-            predict_delay=bool(given["predict_delay"]),
-            deadlock_mode=int(given["deadlock_mode"]),
-        )
+        settings = ControllerSettings.from_fmu_values(values)
+        self.component = SampledController(settings, solver=self.solver)
         self.component.initialize(start_time)
 
     def bind(self, rows: int, first_reals: Sequence[str], timing: Timing) -> None:

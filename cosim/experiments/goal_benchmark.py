@@ -48,8 +48,15 @@ import numpy as np
 from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.obstacles import ellipse_coefficients
 from cosim.experiments.scenarios import Scenario, document_toml
-from fmu_controller.params import SAFE_SET, ControllerParams
-from fmu_controller.vocabulary import VARIANT_OPTIONS, variant_name
+from fmu_controller.params import ControllerParams
+from fmu_controller.settings import (
+    ALL_VARIANTS,
+    DEFAULT_SETTINGS,
+    ControllerSettings,
+    acts_in_continuous_time,
+    variant_of,
+    variant_settings,
+)
 
 START_DISTANCE = (4.0, 8.0)
 FRACTION = (0.3, 0.7)
@@ -87,8 +94,6 @@ BASE_VARIANTS = ("qp", "qp+detour")
 SAMPLED_VARIANTS = ("qp+margin+predict", "qp+margin+predict+detour")
 #: The paper's QP: the baseline of every group.
 BASELINE = "qp"
-#: Variant name -> (controller, margin_mode, predict_delay, deadlock_mode).
-VARIANTS = VARIANT_OPTIONS
 #: Keep every DECIMATE-th point of the example's 1 ms paths in the stored data.
 DECIMATE = 10
 
@@ -279,10 +284,7 @@ def draw_scenarios(
 
 def goal_scenario(draw: GoalDraw, stop_time: float = STOP_TIME) -> Scenario:
     """The scenario of a draw: controller qp, H_v = H_omega = 1, its ellipses."""
-    first, *extra = (e.coefficients for e in draw.ellipses)
-    params = ControllerParams(**PARAMS).replace(
-        **dict(zip(SAFE_SET, first, strict=True)), extra_obstacles=tuple(extra)
-    )
+    params = ControllerParams(**PARAMS, obstacles=tuple(e.coefficients for e in draw.ellipses))
     x, y, theta = draw.start
     where = "far-away circle (control group)" if draw.obstacles == 0 else "in the way"
     shapes = "; ".join(
@@ -294,9 +296,8 @@ def goal_scenario(draw: GoalDraw, stop_time: float = STOP_TIME) -> Scenario:
         name=draw.name,
         description=f"goal benchmark: {len(draw.ellipses)} keep-out ellipse(s) {where}: {shapes}",
         stop_time=stop_time,
-        controller="qp",
         initial_state=(x, y, theta, 0.0, 0.0),
-        params=params,
+        settings=ControllerSettings(controller="qp", params=params),
     )
 
 
@@ -320,17 +321,17 @@ def write_scenarios(
 
 def check_variants(variants: Sequence[str]) -> list[str]:
     """The variants with the baseline first; ValueError on an unknown or non-QP one."""
-    unknown = [v for v in variants if v not in VARIANTS or VARIANTS[v][0] != "qp"]
+    known = [v for v in ALL_VARIANTS if variant_settings(v)["controller"] == "qp"]
+    unknown = [v for v in variants if v not in known]
     if unknown:
-        known = ", ".join(v for v in VARIANTS if VARIANTS[v][0] == "qp")
+        known = ", ".join(known)
         raise ValueError(f"unknown variant {unknown[0]!r}; known: {known}")
     return list(dict.fromkeys([BASELINE, *variants]))
 
 
 def continuous_variant(name: str) -> bool:
     """A variant with a continuous-time reference: no margin and no predictor."""
-    _, margin, predict, _ = VARIANTS[name]
-    return not (margin or predict)
+    return acts_in_continuous_time(variant_settings(name))
 
 
 def benchmark_configs(
@@ -354,42 +355,24 @@ def benchmark_configs(
         sc = str(path)
         for v in chosen:
             if continuous_variant(v):
-                ctl, _, _, dm = VARIANTS[v]
                 out.append(
-                    RunConfig(
-                        sc, ctl, 0.0, stop_time=stop_time, deadlock_mode=dm, rest_rho=REST_RHO
+                    RunConfig.of(
+                        sc, **variant_settings(v), Ts=0.0, stop_time=stop_time, rest_rho=REST_RHO
                     )
                 )
         for ts in Ts:
             for d in delays:
                 for v in chosen + (sampled_only if d > 0 else []):
-                    ctl, mm, pd, dm = VARIANTS[v]
-                    if pd and d == 0:
+                    settings = variant_settings(v) | {"Ts": float(ts), "delay_samples": int(d)}
+                    if DEFAULT_SETTINGS.replace(**settings).redundant:
                         continue
-                    out.append(
-                        RunConfig(
-                            sc,
-                            ctl,
-                            float(ts),
-                            int(d),
-                            stop_time=stop_time,
-                            margin_mode=mm,
-                            predict_delay=pd,
-                            engine=engine,
-                            deadlock_mode=dm,
-                        )
-                    )
+                    out.append(RunConfig.of(sc, **settings, stop_time=stop_time, engine=engine))
     return list(dict.fromkeys(out))
 
 
 def row_variant(row: dict[str, Any]) -> str:
     """The variant name of a sweep row."""
-    return variant_name(
-        row["controller"],
-        row.get("margin_mode", 0),
-        bool(row.get("predict_delay", False)),
-        row.get("deadlock_mode", 0),
-    )
+    return variant_of(row)
 
 
 def _path_data(result: Any) -> dict[str, Any]:
@@ -461,8 +444,8 @@ def example_paths(scenario_key: str, why: str) -> dict[str, Any]:
 
     sc = load_scenario(scenario_key)
     paths = {
-        "qp": _path_data(simulate_reference(sc.replace(deadlock_mode=0))),
-        "qp+detour": _path_data(simulate_reference(sc.replace(deadlock_mode=1))),
+        v: _path_data(simulate_reference(sc.replace(**variant_settings(v))))
+        for v in ("qp", "qp+detour")
     }
     return {
         "scenario": Path(scenario_key).name,

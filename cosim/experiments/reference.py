@@ -322,7 +322,7 @@ def simulate_reference(
     if stop_time is not None:
         scenario = scenario.replace(stop_time=stop_time)
     params = scenario.params
-    controller = Controller(params, scenario.controller, deadlock_mode=scenario.deadlock_mode)
+    controller = Controller.of(scenario.settings.continuous())
     supervisor = controller.supervisor
 
     def h_zero(t: float, s: np.ndarray) -> float:

@@ -1,9 +1,9 @@
 """One co-simulation run of a scenario, its summary and files; the demo's runs.
 
 ``run_scenario`` maps a :class:`~cosim.experiments.scenarios.Scenario` onto the master: the
-controller FMU's parameters (``mode``, ``delay_samples``, every ControllerParams field
-under its FMU name), the plant's parameters (the initial state x0 .. omega0) and the timing
-(``Ts``, h = Ts / plant_steps_per_sample, latency_steps). ``write_run`` writes
+controller FMU's parameters (every controller setting, ``ControllerSettings.fmu_values``),
+the plant's parameters (the initial state x0 .. omega0) and the timing
+(h = Ts / plant_steps_per_sample, latency_steps). ``write_run`` writes
 ``result.csv``, ``summary.json`` and the figures of a run into a directory, each file
 atomically.
 
@@ -43,19 +43,14 @@ from cosim.experiments.drop_in import ComponentSlave
 from cosim.experiments.metrics import SUMMARY_KEYS, summarize
 from cosim.experiments.scenarios import Scenario
 from cosim.fmus import default_fmus
-from fmu_controller.vocabulary import CONTROL_NAMES, MODE_INDEX, STATE_NAMES
+from fmu_controller.vocabulary import CONTROL_NAMES, STATE_NAMES
 from plants import start_parameter
 
 
-def controller_values(scenario: Scenario) -> dict[str, float | int]:
-    """Parameters of ``SafetyController.fmu`` for a scenario (Ts is set by the master)."""
-    return {
-        "mode": MODE_INDEX[scenario.controller],
-        "delay_samples": scenario.delay_samples,
-        "margin_mode": scenario.margin_mode,
-        "predict_delay": scenario.predict_delay,
-        "deadlock_mode": scenario.deadlock_mode,
-    } | scenario.params.as_public_dict()
+def controller_values(scenario: Scenario) -> dict[str, float | int | bool]:
+    """Parameters of ``SafetyController.fmu`` for a scenario: its controller settings
+    (``ControllerSettings.fmu_values``, the sample period Ts among them)."""
+    return scenario.settings.fmu_values()
 
 
 def plant_values(scenario: Scenario) -> dict[str, float]:
@@ -243,14 +238,9 @@ def run_config(
     return {
         "scenario": scenario.name,
         "source": scenario.source,
-        "controller": scenario.controller,
-        "Ts": scenario.Ts,
-        "delay_samples": scenario.delay_samples,
+        **scenario.settings.values(),
         "latency_steps": info.get("latency_steps", scenario.latency_steps),
         "plant_steps_per_sample": scenario.plant_steps_per_sample,
-        "margin_mode": scenario.margin_mode,
-        "predict_delay": scenario.predict_delay,
-        "deadlock_mode": scenario.deadlock_mode,
         "coupling": info.get("coupling", COUPLINGS[0]),
         "clock": info.get("clock", CLOCKS[0]),
         "step_size": info.get("step_size"),

@@ -6,7 +6,7 @@ A scenario is a TOML file::
     description = "..."               # optional
     stop_time = 8.0                   # s, > 0
     controller = "qp"                 # "nominal" | "pmn" | "qp"
-    deadlock_mode = 0                 # 0 the paper, 1 detour waypoints (docs/theory.md 7)
+    # ... the other controller settings of the top level (docs/scenarios.md)
 
     [initial_state]                   # all five required, finite, h(x, y) > 0
     x = 7.0
@@ -16,7 +16,7 @@ A scenario is a TOML file::
     omega = 4.13
 
     [params]                          # optional overrides, by public name
-    eps = 0.1                         # (lambda, k_rho, ...; h_c0 ... h_cyy: one obstacle)
+    eps = 0.1                         # (lambda, k_rho, ...; h1_c0 ... h1_cyy: one obstacle)
 
     [[obstacles]]                     # optional, 1 to 8 tables: the safe set is the
     ellipse = { center = [2.0, 0.5], semi_axes = [1.0, 0.6], angle_deg = 30.0 }
@@ -34,8 +34,7 @@ A scenario is a TOML file::
     delay_samples = 0                 # integer >= 0
     latency_steps = 0                 # integer >= 0
     plant_steps_per_sample = 1        # integer >= 1
-    margin_mode = 0                   # 0 off, 1 sampled-data CBF margin (QP only)
-    predict_delay = false             # predict the state d Ts ahead (needs d > 0)
+    # ...                             # and the controller's sampled-data settings
 
     [region]                          # optional: random initial states (cosim sweep
     x = [5.0, 8.0]                    # --random-ics, cosim study); [lo, hi] per state,
@@ -44,9 +43,11 @@ A scenario is a TOML file::
     h_min = 0.0                       # a state is drawn if h(x, y) > h_min
     max_tries = 1000                  # draws per wanted state before giving up
 
-The goal, the origin, must be inside the safe set too: an obstacle with h_i(0, 0) <= 0
-(e.g. its coefficients' sign flipped) is refused, naming it. ``docs/scenarios.md``
-documents every key with its type, unit, default and range.
+The controller settings (``fmu_controller.settings``: ``controller`` and the deadlock remedy
+at the top level, the sampled-data ones under ``[sampling]``) are read generically from
+the record's fields. The goal, the origin, must be inside the safe set too: an obstacle
+with h_i(0, 0) <= 0 (e.g. its coefficients' sign flipped) is refused, naming it.
+``docs/scenarios.md`` documents every key with its type, unit, default and range.
 
 The paper's two examples ship with the package (``cosim/scenarios/*.toml``); see
 ``list_scenarios``. Every key is checked: an unknown key or a bad value raises a
@@ -66,33 +67,54 @@ from typing import Any
 
 from cosim.experiments.obstacles import parse_obstacles
 from fmu_controller.params import (
+    ALIASES,
     COEFFICIENT_NAMES,
-    COMPONENT_BOUNDS,
-    COMPONENT_DEFAULTS,
     EPS_DESCRIPTION,
-    PREDICT_DELAY_DESCRIPTION,
-    PUBLIC_NAME,
     PUBLIC_NAMES,
     RANGES,
-    SAFE_SET,
+    RETIRED,
     Bounds,
     ControllerParams,
     field_name,
     obstacle_slot,
 )
-from fmu_controller.vocabulary import DEFAULT_TS, MODES, STATE_NAMES
+from fmu_controller.settings import DEFAULT_SETTINGS, SETTING, SETTINGS, ControllerSettings
+from fmu_controller.vocabulary import STATE_NAMES
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
+#: The scenario's own keys under ``[sampling]`` (the master's timing, not the
+#: controller's): (default, range, meaning).
+_OWN_SAMPLING: dict[str, tuple[int, Bounds, str]] = {
+    "latency_steps": (
+        0,
+        Bounds("", 0, True, integer=True),
+        "transport latency L in communication steps (the plant gets u from L steps ago)",
+    ),
+    "plant_steps_per_sample": (
+        1,
+        Bounds("", 1, True, integer=True),
+        "communication steps per sample: h = Ts / plant_steps_per_sample",
+    ),
+}
+_SETTING_KEYS = {
+    section: [s.name for s in SETTINGS if s.section == section] for section in ("top", "sampling")
+}
+#: Keys of ``[sampling]``: the sample period and delay, the master's timing, then the
+#: controller's sampled-data options.
+_SAMPLING_KEYS = (
+    *_SETTING_KEYS["sampling"][:2],
+    *_OWN_SAMPLING,
+    *_SETTING_KEYS["sampling"][2:],
+)
 _TOP_KEYS = (
     "name",
     "description",
     "stop_time",
-    "controller",
-    "deadlock_mode",
+    *_SETTING_KEYS["top"],
     "initial_state",
     "params",
     "sampling",
@@ -102,14 +124,6 @@ _TOP_KEYS = (
 )
 _LIMIT_KEYS = ("u1_max", "u2_max")
 _REQUIRED_TOP_KEYS = ("stop_time", "controller", "initial_state")
-_SAMPLING_DEFAULTS: dict[str, float | int | bool] = {
-    "Ts": COMPONENT_DEFAULTS["Ts"],
-    "delay_samples": COMPONENT_DEFAULTS["delay_samples"],
-    "latency_steps": 0,
-    "plant_steps_per_sample": 1,
-    "margin_mode": COMPONENT_DEFAULTS["margin_mode"],
-    "predict_delay": COMPONENT_DEFAULTS["predict_delay"],
-}
 
 
 #: Half-widths (x, y, theta, v, omega) of the default region around a scenario's start.
@@ -218,23 +232,15 @@ class Scenario:
     name, description : str
     stop_time : float
         Simulated time span [0, stop_time] (s).
-    controller : {"nominal", "pmn", "qp"}
     initial_state : tuple of 5 floats
         (x, y, theta, v, omega) at t = 0; finite and strictly inside the safe set.
-    params : ControllerParams
-    Ts : float
-        Sample period of the sampled-data controller (s).
-    delay_samples, latency_steps : int
-        Input delay in whole samples, and computation latency in plant steps (>= 0).
+    settings : ControllerSettings
+        Everything the controller takes (``fmu_controller.settings``): its fields
+        (``controller``, ``Ts``, ``params`` ...) read as attributes of the scenario too.
+    latency_steps : int
+        Transport latency in plant steps (>= 0).
     plant_steps_per_sample : int
         Plant communication steps per controller sample (>= 1).
-    margin_mode : int
-        0: the paper's QP; 1: with the sampled-data CBF margin (docs/theory.md, sec. 5).
-    deadlock_mode : int
-        0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints around
-        keep-out ellipses (docs/theory.md, section 7), sampled and in continuous time.
-    predict_delay : bool
-        Evaluate the controller at the state predicted d Ts ahead.
     region : Region
         Where random initial states are drawn (``cosim.experiments.ic_region``).
     source : str or None
@@ -249,32 +255,26 @@ class Scenario:
 
     name: str
     stop_time: float
-    controller: str
     initial_state: tuple[float, ...]
-    params: ControllerParams = field(default_factory=ControllerParams)
+    settings: ControllerSettings = DEFAULT_SETTINGS
     description: str = ""
-    Ts: float = DEFAULT_TS
-    delay_samples: int = 0
     latency_steps: int = 0
     plant_steps_per_sample: int = 1
-    margin_mode: int = 0
-    predict_delay: bool = False
-    deadlock_mode: int = 0
     region: Region = field(default_factory=Region)
     source: str | None = None
 
+    def __getattr__(self, name: str) -> Any:
+        """A controller setting (``Ts``, ``controller``, ``params`` ...) of ``settings``."""
+        if name != "settings" and name in _SETTINGS_FIELDS:
+            return getattr(self.settings, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     def __post_init__(self) -> None:
-        if not isinstance(self.params, ControllerParams):
-            raise ValueError(f"params must be a ControllerParams, got {type(self.params)}")
-        if self.controller not in MODES:
-            raise ValueError(f"controller must be one of {MODES}, got {self.controller!r}")
+        if not isinstance(self.settings, ControllerSettings):
+            raise ValueError(f"settings must be a ControllerSettings, got {type(self.settings)}")
         object.__setattr__(self, "stop_time", _positive_float("stop_time", self.stop_time))
-        for key in ("Ts", "delay_samples", "margin_mode", "deadlock_mode"):  # their own ranges
-            object.__setattr__(self, key, COMPONENT_BOUNDS[key].check(key, getattr(self, key)))
-        for key, low in (("latency_steps", 0), ("plant_steps_per_sample", 1)):
-            object.__setattr__(self, key, _int_at_least(key, getattr(self, key), low))
-        if not isinstance(self.predict_delay, bool):
-            raise ValueError(f"predict_delay must be true or false, got {self.predict_delay!r}")
+        for key, (_, bounds, _) in _OWN_SAMPLING.items():
+            object.__setattr__(self, key, _int_at_least(key, getattr(self, key), int(bounds.low)))
         if not isinstance(self.region, Region):
             raise ValueError(f"region must be a Region, got {type(self.region)}")
         object.__setattr__(self, "initial_state", self._checked_initial_state())
@@ -314,16 +314,16 @@ class Scenario:
         params = {
             k: v for k, v in public.items() if k != "n_obstacles" and obstacle_slot(k)[0] is None
         }
+        values = self.settings.values()
         return {
             "name": self.name,
             "description": self.description,
             "stop_time": self.stop_time,
-            "controller": self.controller,
-            "deadlock_mode": self.deadlock_mode,
+            **{k: values[k] for k in _SETTING_KEYS["top"]},
             "initial_state": dict(zip(STATE_NAMES, self.initial_state, strict=True)),
             "params": params,
             "limits": limits,
-            "sampling": {k: getattr(self, k) for k in _SAMPLING_DEFAULTS},
+            "sampling": {k: values[k] if k in values else getattr(self, k) for k in _SAMPLING_KEYS},
             "region": self.region.as_table(),
             "obstacles": [
                 dict(zip(COEFFICIENT_NAMES, o, strict=True)) for o in self.params.obstacles
@@ -331,17 +331,23 @@ class Scenario:
         }
 
     def replace(self, **changes: Any) -> Scenario:
-        """A copy with some fields changed (validated again).
+        """A copy with some fields or controller settings changed (validated again).
 
         ``params`` may be a ControllerParams or a dict of overrides by public name
         (``lambda``, ``k_rho``, ...).
         """
-        unknown = set(changes) - {f.name for f in fields(self)}
+        own = {f.name for f in fields(self)}
+        unknown = set(changes) - own - _SETTINGS_FIELDS
         if unknown:
             raise ValueError(f"unknown scenario field(s): {', '.join(sorted(unknown))}")
-        if isinstance(changes.get("params"), dict):
-            changes["params"] = self.params.with_public(changes["params"])
+        settings = {k: changes.pop(k) for k in list(changes) if k in _SETTINGS_FIELDS}
+        if settings:
+            changes["settings"] = changes.get("settings", self.settings).replace(**settings)
         return _dc_replace(self, **changes)
+
+
+#: The fields of ControllerSettings, read as attributes of a Scenario.
+_SETTINGS_FIELDS = frozenset(f.name for f in fields(ControllerSettings))
 
 
 def _real(key: str, value: Any) -> float:
@@ -404,9 +410,9 @@ def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>") -> Scenario:
         raise ValueError(f"{source}: [initial_state] is missing {', '.join(missing)}")
     overrides = _table(doc, "params", source)
     # retired spellings (lam) pass here and are refused, naming the new name, below
-    _check_keys(overrides, (*PUBLIC_NAMES, *PUBLIC_NAME), "[params]", source)
+    _check_keys(overrides, (*PUBLIC_NAMES, *ALIASES, *RETIRED), "[params]", source)
     sampling = _table(doc, "sampling", source)
-    _check_keys(sampling, tuple(_SAMPLING_DEFAULTS), "[sampling]", source)
+    _check_keys(sampling, _SAMPLING_KEYS, "[sampling]", source)
     for key in ("name", "description", "controller"):
         if key in doc and not isinstance(doc[key], str):
             raise ValueError(f"{source}: {key!r} must be a string, got {doc[key]!r}")
@@ -418,17 +424,19 @@ def scenario_from_dict(doc: dict[str, Any], source: str = "<dict>") -> Scenario:
     region = _table(doc, "region", source)
     _check_keys(region, REGION_KEYS, "[region]", source)
     try:
+        given = {k: v for k, v in doc.items() if k in SETTING} | sampling
+        settings = ControllerSettings(
+            **{k: v for k, v in given.items() if k in SETTING}, params=params
+        )
         return Scenario(
             name=doc.get("name", Path(source).stem),
             description=doc.get("description", ""),
             stop_time=doc["stop_time"],
-            controller=doc["controller"],
-            deadlock_mode=doc.get("deadlock_mode", COMPONENT_DEFAULTS["deadlock_mode"]),
             initial_state=tuple(init[k] for k in STATE_NAMES),
-            params=params,
+            settings=settings,
             region=Region(**region),
             source=source,
-            **(_SAMPLING_DEFAULTS | sampling),
+            **{k: sampling.get(k, default) for k, (default, _, _) in _OWN_SAMPLING.items()},
         )
     except ValueError as exc:
         raise ValueError(f"{source}: {exc}") from exc
@@ -455,8 +463,7 @@ def _with_obstacles_and_limits(
             f"{source}: give the safe set either as [[obstacles]] or in [params] "
             f"({', '.join(in_params)}), not both"
         )
-    first, *extra = parse_obstacles(doc["obstacles"], source)
-    return params.replace(**dict(zip(SAFE_SET, first, strict=True)), extra_obstacles=tuple(extra))
+    return params.replace(obstacles=tuple(parse_obstacles(doc["obstacles"], source)))
 
 
 def document_toml(doc: dict[str, Any]) -> str:
@@ -502,13 +509,6 @@ def describe_scenario(scenario: Scenario) -> str:
     return "\n".join(lines) + "\n\n" + document_toml(scenario.as_document())
 
 
-def _requirement(bounds: Bounds) -> str:
-    if bounds.integer and bounds.high is not None:
-        return f"integer {bounds.low:g} .. {bounds.high:g}"
-    text = bounds.requirement() + (f", <= {bounds.high:g}" if bounds.high is not None else "")
-    return ("integer " if bounds.integer else "real ") + text
-
-
 def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
@@ -525,27 +525,17 @@ def parameter_table() -> str:
         if field_ == "eps":
             meaning, requirement = EPS_DESCRIPTION, "real in (0, mu)"
         else:
-            meaning, requirement = RANGES[field_].description, _requirement(RANGES[field_])
+            meaning, requirement = RANGES[field_].description, RANGES[field_].range_text()
         default = getattr(defaults, field_)
         rows.append(f"| `{name}` | {_cell(meaning)} | {default:g} | {requirement} |")
     rows += ["", "| `[sampling]` key | meaning | default | range |", "|---|---|---|---|"]
-    own = {
-        "latency_steps": (
-            "transport latency L in communication steps (the plant gets u from L steps ago)",
-            Bounds("", 0, True, integer=True),
-        ),
-        "plant_steps_per_sample": (
-            "communication steps per sample: h = Ts / plant_steps_per_sample",
-            Bounds("", 1, True, integer=True),
-        ),
-    }
-    for key, default in _SAMPLING_DEFAULTS.items():
-        if key == "predict_delay":
-            meaning, requirement = PREDICT_DELAY_DESCRIPTION, "true or false"
+    for key in _SAMPLING_KEYS:
+        if key in _OWN_SAMPLING:
+            default, bounds, meaning = _OWN_SAMPLING[key]
+            requirement = bounds.range_text()
         else:
-            bounds = COMPONENT_BOUNDS.get(key) or own[key][1]
-            meaning = own[key][0] if key in own else bounds.description
-            requirement = _requirement(bounds)
+            s = SETTING[key]
+            default, meaning, requirement = s.default, s.description, s.requirement()
         shown = str(default).lower() if isinstance(default, bool) else f"{default:g}"
         rows.append(f"| `{key}` | {_cell(meaning)} | {shown} | {requirement} |")
     return "\n".join(rows) + "\n"

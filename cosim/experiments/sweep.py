@@ -36,7 +36,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import asdict, dataclass, field
 from itertools import product
@@ -49,6 +49,7 @@ from cosim.engine.results import write_json
 from cosim.engine.timing import COUPLINGS  # not from .master: that imports fmpy
 from cosim.experiments.metrics import SUMMARY_KEYS
 from cosim.experiments.scenarios import Scenario, load_scenario
+from fmu_controller.settings import DEFAULT_SETTINGS, OPTIONS, SETTING, SETTINGS
 from fmu_controller.vocabulary import EXAMPLES, MODES
 
 if TYPE_CHECKING:
@@ -71,25 +72,37 @@ class RunTimeout(Exception):
     """A run of a sweep exceeded its wall-clock budget."""
 
 
+#: A run's controller settings over its scenario's: (name, value) pairs, in SETTINGS order.
+SettingChanges = tuple[tuple[str, Any], ...]
+
+
+def setting_changes(values: Mapping[str, Any]) -> SettingChanges:
+    """``values`` as a run's setting changes; ValueError for a name that is no setting."""
+    unknown = [k for k in values if k not in SETTING]
+    if unknown:
+        raise ValueError(
+            f"unknown controller setting(s) {', '.join(unknown)}; settings are {', '.join(SETTING)}"
+        )
+    return tuple((s.name, values[s.name]) for s in SETTINGS if s.name in values)
+
+
 @dataclass(frozen=True)
 class RunConfig:
-    """One co-simulation of a sweep; None means "as in the scenario"."""
+    """One co-simulation of a sweep: a scenario, the controller settings it changes
+    (``settings``, by name, ``fmu_controller.settings``) and the run's own options; None
+    means "as in the scenario". ``RunConfig.of`` builds one from keywords."""
 
     scenario: str
-    controller: str
-    Ts: float
-    delay_samples: int = 0
+    settings: SettingChanges = ()
+    continuous: bool = False  # the continuous-time reference (cosim.experiments.reference)
     latency_steps: int = 0
     eps: float | None = None
     initial_state: tuple[float, ...] | None = None
     ic_index: int | None = None  # which random initial condition (None: the scenario's)
     stop_time: float | None = None
-    margin_mode: int = 0
-    predict_delay: bool = False
     engine: str = ENGINES[0]
     coupling: str = COUPLINGS[0]  # the master's coupling order (cosim.engine.master)
-    deadlock_mode: int = 0  # the deadlock remedy (docs/theory.md, section 7), also at Ts = 0
-    rest_rho: float | None = None  # Ts = 0: hold the state once rho < rest_rho (reference)
+    rest_rho: float | None = None  # continuous: hold the state once rho < rest_rho (reference)
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -98,6 +111,22 @@ class RunConfig:
             raise ValueError(
                 f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}"
             )
+        object.__setattr__(self, "settings", setting_changes(dict(self.settings)))
+
+    @classmethod
+    def of(cls, scenario: str, **values: Any) -> RunConfig:
+        """A run from keywords: controller settings by name (``controller``, ``Ts`` ...;
+        ``Ts = 0`` is the continuous-time reference) and the fields of RunConfig."""
+        changes = {k: values.pop(k) for k in list(values) if k in SETTING}
+        if changes.get("Ts") == 0:
+            del changes["Ts"]
+            values["continuous"] = True
+        return cls(scenario, setting_changes(changes), **values)
+
+    @property
+    def setting_values(self) -> dict[str, Any]:
+        """The settings this run changes, by name; ``Ts`` 0 for the continuous reference."""
+        return dict(self.settings) | ({"Ts": 0.0} if self.continuous else {})
 
     def key(self, versions: str = "") -> str:
         """SHA-256 of the configuration, the scenario it resolves to (so an edited
@@ -107,50 +136,54 @@ class RunConfig:
         text = json.dumps([asdict(self), sc, versions, CACHE_VERSION], sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
-    def plant_steps_per_sample(self) -> int:
+    def plant_steps_per_sample(self, Ts: float) -> int:
         """N with h = Ts / N <= MAX_PLANT_STEP and N >= MIN_PLANT_STEPS (Ts > 0)."""
-        return max(MIN_PLANT_STEPS, math.ceil(self.Ts / MAX_PLANT_STEP - 1e-9))
-
-    @property
-    def continuous(self) -> bool:
-        """Ts = 0 stands for the continuous-time reference (cosim.experiments.reference)."""
-        return self.Ts == 0.0
+        return max(MIN_PLANT_STEPS, math.ceil(Ts / MAX_PLANT_STEP - 1e-9))
 
     def scenario_object(self) -> Scenario:
+        """The scenario with the run's changes; a continuous run takes the sampled
+        settings' defaults (``ControllerSettings.continuous``)."""
         sc = load_scenario(self.scenario)
-        changes: dict[str, Any] = {"controller": self.controller}
-        changes["deadlock_mode"] = self.deadlock_mode
-        if not self.continuous:
-            changes.update(
-                Ts=self.Ts,
-                delay_samples=self.delay_samples,
-                latency_steps=self.latency_steps,
-                plant_steps_per_sample=self.plant_steps_per_sample(),
-                margin_mode=self.margin_mode,
-                predict_delay=self.predict_delay,
-            )
+        changes: dict[str, Any] = {}
         if self.eps is not None:
             changes["params"] = {"eps": self.eps}
+        settings = sc.settings.replace(**dict(self.settings), **changes)
+        if self.continuous:
+            out: dict[str, Any] = {"settings": settings.continuous()}
+        else:
+            out = {
+                "settings": settings,
+                "latency_steps": self.latency_steps,
+                "plant_steps_per_sample": self.plant_steps_per_sample(settings.Ts),
+            }
         if self.initial_state is not None:
-            changes["initial_state"] = self.initial_state
+            out["initial_state"] = self.initial_state
         if self.stop_time is not None:
-            changes["stop_time"] = self.stop_time
-        return sc.replace(**changes)
+            out["stop_time"] = self.stop_time
+        return sc.replace(**out)
+
+
+def _grid_axes(given: Mapping[str, Sequence[Any]]) -> dict[str, Sequence[Any]]:
+    """Every setting's axis: the given ones, else the default (all modes for the
+    controller, DEFAULT_TS)."""
+    axes = {s.name: (s.default,) for s in SETTINGS} | {"controller": MODES}
+    return axes | dict(given)
 
 
 @dataclass
 class SweepGrid:
-    """The axes of a sweep; ``configs()`` is their Cartesian product."""
+    """The axes of a sweep; ``configs()`` is their Cartesian product.
+
+    ``settings`` maps a controller setting (``fmu_controller.settings``: ``controller``,
+    ``Ts``, ``delay_samples`` ...) to its values; a setting not given
+    takes its default (the controller: all three modes), ``Ts = 0`` the continuous-time
+    reference.
+    """
 
     scenarios: Sequence[str] = EXAMPLES
-    controllers: Sequence[str] = MODES
-    Ts: Sequence[float] = (1e-3,)
-    delay_samples: Sequence[int] = (0,)
+    settings: Mapping[str, Sequence[Any]] = field(default_factory=dict)
     latency_steps: Sequence[int] = (0,)
     eps: Sequence[float | None] = (None,)
-    margin_modes: Sequence[int] = (0,)
-    predict_delay: Sequence[bool] = (False,)
-    deadlock_modes: Sequence[int] = (0,)
     random_ics: int = 0
     seed: int = 0
     stop_time: float | None = None
@@ -159,45 +192,48 @@ class SweepGrid:
     extra: list[RunConfig] = field(default_factory=list)
 
     def configs(self) -> list[RunConfig]:
-        """The Cartesian product of the axes, without the meaningless points: Ts = 0 (the
-        continuous-time reference) once per scenario, controller, eps and initial state,
-        not once per delay, latency, margin mode or predictor; no predictor at d = 0 (it
-        is undefined there). Then ``extra``."""
+        """The Cartesian product of the axes (the mode and timing, the latency and eps,
+        then the variant options), without the meaningless points: Ts = 0 once per
+        scenario, mode, eps, deadlock remedy and initial state, not once per sampled
+        setting or latency; no setting that cannot act (the predictor at d = 0). Then
+        ``extra``."""
+        setting_changes(dict.fromkeys(self.settings))  # every axis names a setting
+        axes = _grid_axes(self.settings)
+        first = [s.name for s in SETTINGS if not s.variant]
+        options = [s.name for s in OPTIONS]
         out = []
         for sc in self.scenarios:
             ics: list[tuple[int | None, tuple[float, ...] | None]] = [(None, None)]
             ics += list(enumerate(random_initial_states(sc, self.random_ics, self.seed)))
-            for ctl, ts, d, lat, eps, mm, pd, dm, (i, ic) in product(
-                self.controllers,
-                self.Ts,
-                self.delay_samples,
+            for *lead, lat, eps, values, (i, ic) in product(
+                *(axes[n] for n in first),
                 self.latency_steps,
                 self.eps,
-                self.margin_modes,
-                self.predict_delay,
-                self.deadlock_modes,
+                product(*(axes[n] for n in options)),
                 ics,
             ):
-                if ts == 0:  # the continuous reference has no sampling options
-                    d, lat, mm, pd = 0, 0, 0, False
-                elif pd and d == 0:
+                combo = dict(zip(first, lead, strict=True)) | dict(
+                    zip(options, values, strict=True)
+                )
+                combo = {k: SETTING[k].kind(v) for k, v in combo.items()}
+                continuous = combo["Ts"] == 0
+                if continuous:  # the continuous reference has no sampled settings
+                    combo = {k: v for k, v in combo.items() if not SETTING[k].sampled}
+                    lat = 0
+                elif DEFAULT_SETTINGS.replace(**combo).redundant:
                     continue
                 out.append(
                     RunConfig(
                         sc,
-                        ctl,
-                        float(ts),
-                        int(d),
+                        setting_changes(combo),
+                        continuous,
                         int(lat),
                         eps,
                         ic,
                         i,
                         self.stop_time,
-                        int(mm),
-                        bool(pd),
                         self.engine,
                         self.coupling,
-                        int(dm),
                     )
                 )
         return list(dict.fromkeys(out)) + list(self.extra)
@@ -265,7 +301,13 @@ def run_one(config: RunConfig, fmus: dict[str, str] | None = None) -> dict[str, 
 
 
 def flat_config(config: RunConfig) -> dict[str, Any]:
-    row = asdict(config)
+    """The configuration columns of a run's row: the scenario, every controller setting
+    as resolved (Ts = 0 for the continuous-time reference), then the run's own fields."""
+    values = config.scenario_object().settings.values()
+    if config.continuous:
+        values["Ts"] = 0.0
+    row = {"scenario": config.scenario, **values} | asdict(config)
+    del row["settings"], row["continuous"]
     ic = row.pop("initial_state")
     for name, value in zip(("x0", "y0", "theta0", "v0", "omega0"), ic or (None,) * 5, strict=True):
         row[name] = value

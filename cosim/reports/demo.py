@@ -31,6 +31,7 @@ from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.metrics import RHO_CONVERGED, STUCK_WINDOW, THETA_PARKED
 from cosim.experiments.scenarios import Scenario, load_scenario
 from cosim.experiments.sweep import close_pool, ignore_interrupt
+from fmu_controller.settings import variant_assignment, variant_settings
 from fmu_controller.vocabulary import EXAMPLES
 from fmu_controller.vocabulary import MODES as CONTROLLERS
 
@@ -48,9 +49,9 @@ DEMO_PERIODS = (0.001, 0.01, 0.02)
 #: Plant communication step of the demo runs (s): every Ts is a multiple of it.
 DEMO_STEP = 0.001
 #: The deadlock remedy (docs/theory.md, section 7): its scenario and the two variants
-#: compared there, by their deadlock_mode.
+#: compared there (``fmu_controller.settings.variant_settings``).
 REMEDY_SCENARIO = "blocked"
-REMEDY_VARIANTS = {"qp": 0, "qp+detour": 1}
+REMEDY_VARIANTS = ("qp", "qp+detour")
 TABLE_KEYS = (
     "min_h",
     "t_violation",
@@ -116,10 +117,8 @@ def base_scenario(name: str, controller: str, stop_time: float | None = None) ->
 
 
 def remedy_scenario(variant: str, stop_time: float | None = None) -> Scenario:
-    """``blocked`` with the QP and the deadlock_mode of a variant (``REMEDY_VARIANTS``)."""
-    return base_scenario(REMEDY_SCENARIO, "qp", stop_time).replace(
-        deadlock_mode=REMEDY_VARIANTS[variant]
-    )
+    """``blocked`` with the settings of a variant (``REMEDY_VARIANTS``)."""
+    return base_scenario(REMEDY_SCENARIO, "qp", stop_time).replace(**variant_settings(variant))
 
 
 def sampled(base: Scenario, Ts: float) -> Scenario:
@@ -642,6 +641,7 @@ def _remedy_section(remedy: Remedy, out: Path) -> str:
     scenario = next(iter(remedy.runs.values()))[0].scenario
     notes = "\n".join(f"- {n}" for n in remedy_notes(remedy))
     figure = f"![paths of both variants]({path})\n\n" if path else ""
+    assignment = variant_assignment(REMEDY_VARIANTS[1])
     return f"""## The deadlock remedy: an obstacle across the way
 
 The paper's examples have no obstacle between the robot and the goal. In `blocked`
@@ -649,7 +649,7 @@ The paper's examples have no obstacle between the robot and the goal. In `blocke
 across the way, and the paper's QP, which puts safety before stability, is held in
 front of it: the CBF constraint forbids the motion the Lyapunov constraint asks for, the
 relaxation absorbs the latter, and the robot creeps to the ellipse and stays there (an
-undesirable equilibrium, `docs/theory.md` §7). The remedy, `deadlock_mode = 1`
+undesirable equilibrium, `docs/theory.md` §7). The remedy, `{assignment}`
 (`qp+detour`), steers the same QP to a detour waypoint beside the ellipse while the way
 to the goal is blocked, and to the goal again once it is clear (with hysteresis); the
 barrier constraint is untouched. Continuous-time reference and co-simulations of the

@@ -30,6 +30,7 @@ from cosim.experiments.metrics import diverged  # noqa: E402
 from cosim.experiments.scenarios import scenario_from_dict  # noqa: E402
 from cosim.reports.plots import Trace, color, path_figure  # noqa: E402
 from cosim.reports.statistics import LEVEL, clopper_pearson  # noqa: E402
+from fmu_controller.settings import variant_assignment  # noqa: E402
 
 PAGE = "goal-reaching.md"
 FIGURE_DIR = "figures"
@@ -149,7 +150,8 @@ def render(data: dict[str, Any]) -> str:
         "Does the robot reach and park at the goal when keep-out ellipses block the straight "
         "way to it? The paper's QP (`qp`) puts safety first and can stop in front of an "
         "obstacle, safe but stuck; `+detour` is the deadlock remedy (detour waypoints with "
-        "hysteresis, `deadlock_mode = 1`); `+margin+predict` the sampled-data margin and the "
+        f"hysteresis, `{variant_assignment('qp+detour')}`); `+margin+predict` the sampled-data "
+        "margin and the "
         "delay predictor.",
         "",
         "## What is measured and how",
@@ -325,7 +327,8 @@ def _findings(data: dict[str, Any], cell_list: Sequence[dict[str, Any]]) -> list
             out.append(
                 f"- All {total} sampled `+detour` runs have the metrics of their baseline run "
                 "(same scenario, Ts, d, margin and predictor): the controller FMU of this "
-                "invocation did not act on `deadlock_mode`, so the sampled `+detour` rows "
+                f"invocation did not act on `{variant_assignment('qp+detour').split()[0]}`, so "
+                "the sampled `+detour` rows "
                 "measure the baseline, not the remedy."
             )
         elif total:
@@ -423,17 +426,14 @@ def _identical_detour_rows(data: dict[str, Any]) -> tuple[int, int] | None:
     keys = ("min_h", "final_rho", "final_theta", "t_park")
 
     def ident(r: dict[str, Any]) -> tuple:
-        return (
-            Path(r["scenario"]).name,
-            r["Ts"],
-            r["delay_samples"],
-            r.get("margin_mode"),
-            r.get("predict_delay"),
-        )
+        return Path(r["scenario"]).name, r["Ts"], r["delay_samples"], without_detour(r)
+
+    def without_detour(r: dict[str, Any]) -> str:
+        return row_variant(r).replace("+detour", "")
 
     sampled = [r for r in data["rows"] if r["Ts"] > 0.0]
-    base = {ident(r): r for r in sampled if not r.get("deadlock_mode")}
-    pairs = [(r, base.get(ident(r))) for r in sampled if r.get("deadlock_mode")]
+    base = {ident(r): r for r in sampled if "+detour" not in row_variant(r)}
+    pairs = [(r, base.get(ident(r))) for r in sampled if "+detour" in row_variant(r)]
     pairs = [(r, b) for r, b in pairs if b is not None]
     if not pairs:
         return None

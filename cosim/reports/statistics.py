@@ -37,14 +37,15 @@ from cosim.experiments.ic_region import sample_initial_states  # noqa: E402
 from cosim.experiments.scenarios import load_scenario  # noqa: E402
 from cosim.experiments.sweep import RunConfig  # noqa: E402
 from cosim.reports.study_rows import Row, ms, variant  # noqa: E402
+from fmu_controller.settings import DEFAULT_SETTINGS, variant_settings  # noqa: E402
 from fmu_controller.vocabulary import EXAMPLES  # noqa: E402
 
 #: Defaults of the statistical study.
 DEFAULT_N = 200
 STATS_TS = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
 STATS_DELAYS = (0, 1, 2)
-#: (controller, margin_mode, predict_delay) of the variants studied.
-STATS_VARIANTS = (("qp", 0, False), ("qp", 1, False))
+#: The variants studied (``fmu_controller.settings.variant_settings``).
+STATS_VARIANTS = ("qp", "qp+margin")
 LEVEL = 0.95
 #: The safety claim: the upper bound of the violation probability at most this.
 TARGET = 0.01
@@ -71,22 +72,13 @@ def stats_configs(n: int = DEFAULT_N, seed: int = 0, engine: str = "native") -> 
     out = []
     for sc in EXAMPLES:
         states = sample_initial_states(load_scenario(sc), n, seed)
-        for (ctl, mm, pd), ts, d in product(STATS_VARIANTS, STATS_TS, STATS_DELAYS):
-            if pd and d == 0:
+        for v, ts, d in product(STATS_VARIANTS, STATS_TS, STATS_DELAYS):
+            settings = variant_settings(v) | {"Ts": ts, "delay_samples": d}
+            if DEFAULT_SETTINGS.replace(**settings).redundant:
                 continue
             for i, ic in enumerate(states):
                 out.append(
-                    RunConfig(
-                        sc,
-                        ctl,
-                        ts,
-                        d,
-                        initial_state=ic,
-                        ic_index=i,
-                        margin_mode=mm,
-                        predict_delay=pd,
-                        engine=engine,
-                    )
+                    RunConfig.of(sc, **settings, initial_state=ic, ic_index=i, engine=engine)
                 )
     return out
 

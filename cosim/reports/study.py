@@ -45,7 +45,12 @@ from cosim.reports.study_rows import (
     variants,
 )
 from cosim.reports.study_text import render_data, render_sweep, scenario_order
-from fmu_controller.vocabulary import MODES, VARIANT_OPTIONS
+from fmu_controller.settings import (
+    acts_in_continuous_time,
+    variant_axes,
+    variant_settings,
+)
+from fmu_controller.vocabulary import MODES
 
 DPI = 100
 
@@ -384,36 +389,27 @@ def study_configs():
     expensive first."""
     from cosim.experiments.sweep import RunConfig, SweepGrid
 
-    base = SweepGrid(Ts=STUDY_TS, delay_samples=STUDY_DELAYS)
-    margin = SweepGrid(
-        controllers=["qp"], Ts=STUDY_TS, delay_samples=STUDY_DELAYS, margin_modes=[1]
-    )
+    timing = {"Ts": STUDY_TS, "delay_samples": STUDY_DELAYS}
+    base = SweepGrid(settings=timing)
+    margin = SweepGrid(settings=variant_axes("qp+margin") | timing)
     predict = SweepGrid(
-        controllers=["qp"],
-        Ts=STUDY_TS,
-        delay_samples=STUDY_DELAYS[1:],
-        margin_modes=[0, 1],
-        predict_delay=[True],
+        settings=variant_axes("qp+predict", "qp+margin+predict")
+        | {"Ts": STUDY_TS, "delay_samples": STUDY_DELAYS[1:]}
     )
-    limits = SweepGrid(
-        scenarios=[LIMITS_SCENARIO], controllers=["qp"], Ts=STUDY_TS, delay_samples=STUDY_DELAYS
-    )
+    limits = SweepGrid(scenarios=[LIMITS_SCENARIO], settings=variant_axes("qp") | timing)
     blocked = SweepGrid(
-        scenarios=[BLOCKED_SCENARIO],
-        controllers=["qp"],
-        Ts=STUDY_TS,
-        delay_samples=STUDY_DELAYS,
-        deadlock_modes=[0, 1],
+        scenarios=[BLOCKED_SCENARIO], settings=variant_axes("qp", "qp+detour") | timing
     )
     # the stuck QP is the slowest reference of all (the integrator creeps): first, and the
     # remedy's reference in the next batch of runs
-    refs = [RunConfig(BLOCKED_SCENARIO, "qp", 0.0)]
-    refs += [RunConfig(sc, ctl, 0.0) for sc in base.scenarios for ctl in base.controllers]
-    refs.append(RunConfig(LIMITS_SCENARIO, "qp", 0.0))
-    refs.append(RunConfig(BLOCKED_SCENARIO, "qp", 0.0, deadlock_mode=1))
+    ref = {"Ts": 0.0}
+    refs = [RunConfig.of(BLOCKED_SCENARIO, **variant_settings("qp"), **ref)]
+    refs += [RunConfig.of(sc, controller=ctl, **ref) for sc in base.scenarios for ctl in MODES]
+    refs.append(RunConfig.of(LIMITS_SCENARIO, controller="qp", **ref))
+    refs.append(RunConfig.of(BLOCKED_SCENARIO, **variant_settings("qp+detour"), **ref))
     grids = (base, margin, predict, limits, blocked)
     configs = [c for g in grids for c in g.configs()]
-    return refs + sorted(configs, key=lambda c: c.Ts)
+    return refs + sorted(configs, key=lambda c: c.setting_values["Ts"])
 
 
 def fmu_versions(fmus: dict[str, Path]) -> str:
@@ -500,9 +496,9 @@ def sweep_configs(
     stop_time: float | None = None,
 ):
     """The study of any scenarios: the controllers and the extra variants (e.g.
-    ``qp+margin``, ``qp+predict``: ``VARIANT_OPTIONS``) over Ts x d, and the continuous-time
-    reference (Ts = 0) of each controller once, and of each ``+detour`` variant (the
-    remedy exists in continuous time; the margin and predictor do not).
+    ``qp+margin``, ``qp+predict``: ``settings.variant_settings``) over Ts x d, and the
+    continuous-time reference (Ts = 0) of each controller once, and of each ``+detour``
+    variant (the remedy exists in continuous time; the margin and predictor do not).
 
     Raises
     ------
@@ -511,26 +507,16 @@ def sweep_configs(
     """
     from cosim.experiments.sweep import SweepGrid
 
-    unknown = [v for v in variants if v not in VARIANT_OPTIONS]
-    if unknown:
-        raise ValueError(f"unknown variant {unknown[0]!r}; known: {', '.join(VARIANT_OPTIONS)}")
-    common = {"scenarios": list(scenarios), "engine": engine, "stop_time": stop_time}
-    grids = [
-        SweepGrid(controllers=list(controllers), Ts=[0.0, *Ts], delay_samples=delays, **common)
-    ]
     for v in variants:
-        ctl, mm, pd, dm = VARIANT_OPTIONS[v]
-        grids.append(
-            SweepGrid(
-                controllers=[ctl],
-                Ts=[0.0, *Ts] if dm and not (mm or pd) else list(Ts),
-                delay_samples=delays,
-                margin_modes=[mm],
-                predict_delay=[pd],
-                deadlock_modes=[dm],
-                **common,
-            )
-        )
+        variant_settings(v)  # refuses an unknown variant, naming the known suffixes
+    common = {"scenarios": list(scenarios), "engine": engine, "stop_time": stop_time}
+    timing = {"Ts": [0.0, *Ts], "delay_samples": delays}
+    grids = [SweepGrid(settings={"controller": list(controllers)} | timing, **common)]
+    for v in variants:
+        values = variant_settings(v)
+        sampled_only = not acts_in_continuous_time(values)
+        axes = variant_axes(v) | timing | ({"Ts": list(Ts)} if sampled_only else {})
+        grids.append(SweepGrid(settings=axes, **common))
     return list(dict.fromkeys(c for g in grids for c in g.configs()))
 
 

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from fmu_controller.vocabulary import VARIANTS, variant_name
+from fmu_controller.settings import cannot_act, variant_of
+from fmu_controller.vocabulary import VARIANTS
 
 Row = dict[str, Any]
 
@@ -23,12 +24,7 @@ STUDY_DELAYS = (0, 1, 2)
 
 def variant(row: Row) -> str:
     """Controller label incl. robust options (``qp+margin``, ``qp+predict``, ``qp+detour``)."""
-    return variant_name(
-        row["controller"],
-        row.get("margin_mode", 0),
-        row.get("predict_delay", False),
-        row.get("deadlock_mode", 0),
-    )
+    return variant_of(row)
 
 
 def num(value: Any) -> float:
@@ -43,7 +39,7 @@ def ms(ts: float | None, none: str = "—") -> str:
 
 def predictor_undefined(row: Row) -> bool:
     """A predictor run without delay (d = 0): the predictor is undefined there."""
-    return bool(row.get("predict_delay")) and row["delay_samples"] == 0
+    return cannot_act(row)
 
 
 def series(

@@ -30,6 +30,7 @@ from cosim.reports.study_rows import (
     series,
     variant,
 )
+from fmu_controller.settings import variant_assignment
 from fmu_controller.vocabulary import EXAMPLES as PAPER
 from fmu_controller.vocabulary import MODES
 
@@ -257,7 +258,7 @@ def _remedy(rows) -> list[str]:
         "The paper's QP puts safety before stability: where the CLF row asks the robot to "
         "move into the ellipse the CBF row forbids it, the relaxation absorbs the CLF row, "
         "and the robot creeps to the boundary and stays there (an undesirable equilibrium "
-        "of the CLF–CBF QP, `docs/theory.md` §7.1). The remedy (`deadlock_mode = 1`, "
+        f"of the CLF–CBF QP, `docs/theory.md` §7.1). The remedy (`{variant_assignment(REMEDY)}`, "
         "§7.2) takes the CLF about a hybrid target — the goal, or a detour waypoint beside "
         "the ellipse — with hysteresis; the CBF rows are the paper's, unchanged, so "
         "safety is the QP's as before.",
@@ -269,7 +270,8 @@ def _remedy(rows) -> list[str]:
         "ellipse, or chattering); a run may also park after crossing the ellipse (h ≤ 0), "
         f"which is why the safe ones are counted.{why} The time to park and the effort are "
         "in the cost table above. For the paper's two examples (no keep-out ellipse) "
-        "`deadlock_mode = 1` is the paper's controller exactly (`tests/test_detour.py`), "
+        f"`{variant_assignment(REMEDY)}` is the paper's controller exactly "
+        "(`tests/test_detour.py`), "
         "so they are not run again.",
         "",
     ]
@@ -322,7 +324,8 @@ def render(rows: Sequence[Row], figures: Mapping[str, str], info: Mapping[str, A
         "- The QP of Example 2 with input limits |u1|, |u2| ≤ 50 over the same Ts × d "
         "(`example2_limits`; the relaxation of `docs/theory.md` §6 where the limits leave "
         "the CBF row no room).",
-        "- The paper's QP and the deadlock remedy (`qp+detour`: `deadlock_mode = 1`, "
+        "- The paper's QP and the deadlock remedy "
+        f"(`qp+detour`: `{variant_assignment('qp+detour')}`, "
         "`docs/theory.md` §7) over the same Ts × d in `blocked`, one keep-out ellipse across "
         "the way to the goal (`cosim/scenarios/blocked.toml`).",
         "- The continuous-time reference of each example and controller, and of "

@@ -22,16 +22,19 @@ from fmi_runtime.description import ModelSpec, Variable
 from fmu_controller.component import DIAGNOSTIC_NAMES
 from fmu_controller.fmu.params_c import params_header, params_source, state_config
 from fmu_controller.params import (
-    COMPONENT_BOUNDS,
-    COMPONENT_DEFAULTS,
     EPS_DESCRIPTION,
     EXAMPLE1,
     N_OBSTACLES_BOUNDS,
-    PREDICT_DELAY_DESCRIPTION,
     RANGES,
     ControllerParams,
     field_name,
     obstacle_slot,
+)
+from fmu_controller.settings import (
+    COMPONENT_BOUNDS,
+    COMPONENT_DEFAULTS,
+    SETTINGS,
+    variant_assignment,
 )
 from fmu_controller.vocabulary import CONTROL_NAMES, STATE_NAMES
 
@@ -64,6 +67,8 @@ _UNITS = {
     "u1_max": "m/s2",
     "u2_max": "rad/s2",
 }
+#: The settings of the margin and of the deadlock remedy, as the descriptions name them.
+MARGIN, REMEDY = variant_assignment("qp+margin"), variant_assignment("qp+detour")
 #: Unit and description of each input (the measured state, vocabulary.STATE_NAMES).
 _STATE = {
     "x": ("m", "measured position x"),
@@ -86,7 +91,7 @@ _OUTPUTS = {
         "Real",
         None,
         "sampled-data margin nu_B of the CBF constraint at the last sample "
-        "(0 unless margin_mode = 1 and certified)",
+        f"(0 unless {MARGIN} and certified)",
     ),
     "active_set": (
         "Integer",
@@ -106,7 +111,7 @@ _OUTPUTS = {
     "detour": (
         "Boolean",
         None,
-        "true if the deadlock remedy (deadlock_mode = 1) aimed the CLF at a detour waypoint "
+        f"true if the deadlock remedy ({REMEDY}) aimed the CLF at a detour waypoint "
         "at the last sample, false if at the goal",
     ),
     "target_x": ("Real", "m", "x of the CLF's target at the last sample (0: the goal)"),
@@ -114,7 +119,7 @@ _OUTPUTS = {
     "margin_ok": (
         "Boolean",
         None,
-        "false if margin_mode = 1 and the margin could not be met at the last sample "
+        f"false if {MARGIN} and the margin could not be met at the last sample "
         "(then the plain QP was applied)",
     ),
 }
@@ -132,8 +137,9 @@ def _param_description(field: str) -> str:
 
 
 def _component_parameter(name: str, start: float | int | bool) -> Variable:
-    bounds = COMPONENT_BOUNDS.get(name)
-    description = PREDICT_DELAY_DESCRIPTION if bounds is None else bounds.description
+    setting = next(s for s in SETTINGS if s.fmu_name == name)
+    bounds = setting.fmu_bounds()
+    description = setting.description if bounds is None else bounds.description
     if bounds is not None:
         description += f" ({bounds.requirement()})"
     return Variable(
@@ -143,7 +149,7 @@ def _component_parameter(name: str, start: float | int | bool) -> Variable:
         variability="fixed",
         initial="exact",
         start=start,
-        unit="s" if name == "Ts" else None,
+        unit=setting.unit,
         description=description,
     )
 

@@ -1,5 +1,5 @@
 /*
- * The deadlock remedy (deadlock_mode = 1; docs/theory.md, section 7), the C twin of
+ * The deadlock remedy (the +detour variant; docs/theory.md, section 7), the C twin of
  * fmu_controller/detour.py: the supervisor of the hybrid target (the goal or a detour
  * waypoint beside a keep-out ellipse), its guards, plan and transitions. The geometry
  * (normalized coordinates, h along a segment) is the generated ctl_frame and ctl_segment.

@@ -1,5 +1,5 @@
 /*
- * The sampled-data margin (margin_mode = 1; docs/theory.md, section 5), the C twin of
+ * The sampled-data margin (the +margin variant; docs/theory.md, section 5), the C twin of
  * controllers.py: Controller.solve_qp_with_margin and the margin of Controller.solve_multi.
  * The CBF row becomes Lf2 B + Lg2 B u_bar <= alpha_B / B_hi - nu_B, with h_lo, B_hi, nu_B
  * bounds over the hold for inputs |u_i| <= U_i (the generated ctl_margin and

@@ -9,7 +9,7 @@
  *   point t >= t_k - SAMPLE_TOL Ts; at a due point the inputs give u_k (computed in
  *   calculateValues, i.e. direct feedthrough), the outputs show u_{k-d} (0 while k < d);
  *   doStep commits the sample and advances k.
- * With deadlock_mode = 1 the CLF is taken about a target pose, the goal or a detour
+ * With the deadlock remedy on the CLF is taken about a target pose, the goal or a detour
  * waypoint (detour.c): its discrete state is advanced at each due sample (pendingTarget)
  * and committed in doStep (target).
  */

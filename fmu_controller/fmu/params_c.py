@@ -3,7 +3,7 @@
 ``params.h`` carries every constant the C code shares with Python (modes, sample
 tolerance, predictor steps, margin iterations, QP tolerance, the radii, limits and guard
 indices of the deadlock remedy); ``params.c`` the parameter
-start values, the range checks (``params.COMPONENT_BOUNDS`` and ``params.RANGES``, with
+start values, the range checks (``settings.COMPONENT_BOUNDS`` and ``params.RANGES``, with
 the same messages as Python) and the kernel parameter vector; :func:`state_config` the
 lines of ``config.h`` that size the controller's state (``MAX_DELAY_SAMPLES``,
 ``MAX_OBSTACLES``) and include its hand-written type, ``controller_state.h``. Nothing here
@@ -18,18 +18,18 @@ from dataclasses import fields
 from fmu_controller import component, controllers, detour, multi_qp, qp
 from fmu_controller.generated import kernel as _kernel
 from fmu_controller.params import (
-    COMPONENT_BOUNDS,
-    COMPONENT_DEFAULTS,
     EXAMPLE1,
     MAX_DELAY_SAMPLES,
     MAX_OBSTACLES,
     N_OBSTACLES_BOUNDS,
     RANGES,
+    SAFE_SET,
     Bounds,
     ControllerParams,
     obstacle_names,
     public_name,
 )
+from fmu_controller.settings import COMPONENT_BOUNDS, COMPONENT_DEFAULTS
 from fmu_controller.vocabulary import MODES
 
 BANNER = (
@@ -157,7 +157,7 @@ def params_source(
         The start values of the ControllerParams parameters.
     component_starts
         The start values of the component parameters (the keys of
-        ``params.COMPONENT_DEFAULTS``, with the types of its values).
+        ``settings.COMPONENT_DEFAULTS``, with the types of its values).
     """
     start = [_start(name, value) for name, value in component_starts.items()]
     starts = defaults.as_public_dict(all_slots=True)
@@ -173,6 +173,10 @@ def params_source(
         f"    par[CTL_PAR_{f.name}] = R(VR_{public_name(f.name)});"
         for f in fields(ControllerParams)
         if f.name in _kernel.PARAMETERS
+    ]
+    fill += [  # the kernel's h_c0 ... h_cyy: obstacle 1
+        f"    par[CTL_PAR_{s}] = R(VR_{n});"
+        for s, n in zip(SAFE_SET, obstacle_names(1), strict=True)
     ]
     return "\n".join(
         [

@@ -31,7 +31,6 @@ from fmpy import extract, read_model_description
 
 from cosim.engine.master import (
     CLOCKS,
-    MULTIPLE_RTOL,
     STATUS,
     CosimError,
     FMUCallError,
@@ -250,23 +249,6 @@ class NativeFMU:
             self._dir = None
 
 
-def _with_sample_period(
-    controller: NativeFMU, values: Mapping[str, Any], timing: Timing
-) -> dict[str, Any]:
-    """The controller's values with its parameter ``Ts`` set to the timing's, as the
-    Python master does (a different explicit ``Ts`` is a TimingError)."""
-    out = dict(values)
-    if "Ts" in controller.parameters:
-        given = out.get("Ts", timing.sample_period)
-        if abs(float(given) - timing.sample_period) > MULTIPLE_RTOL * timing.sample_period:
-            raise TimingError(
-                f"controller parameter Ts = {given:g} s differs from the sample period "
-                f"{timing.sample_period:g} s of the timing"
-            )
-        out["Ts"] = timing.sample_period
-    return out
-
-
 class NativeMaster:
     """The C master for a controller and a plant FMU, for any number of runs.
 
@@ -356,7 +338,7 @@ class NativeMaster:
             raise TimingError(
                 f"the native master has no coupling {timing.coupling!r} or clock {timing.clock!r}"
             )
-        cvalues = _with_sample_period(ctl, controller_values or {}, timing)
+        cvalues = dict(controller_values or {})
         pvalues = dict(plant_values or {})
         rows = timing.n_steps + 1
         keep: list[Any] = []  # arrays the C side points into, alive until it returns

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{4c53a8a1-9090-bbd8-6f82-a399b3b6eaa3}"
+#define MODEL_GUID "{d8ce9e2e-8d0b-4a74-a92e-757327bfc20c}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

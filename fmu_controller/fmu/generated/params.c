@@ -182,13 +182,13 @@ void fillKernelParameters(ModelInstance *comp, double *par)
     par[CTL_PAR_eps] = R(VR_eps);
     par[CTL_PAR_H_v] = R(VR_H_v);
     par[CTL_PAR_H_omega] = R(VR_H_omega);
+    par[CTL_PAR_alpha_B] = R(VR_alpha_B);
     par[CTL_PAR_h_c0] = R(VR_h1_c0);
     par[CTL_PAR_h_cx] = R(VR_h1_cx);
     par[CTL_PAR_h_cy] = R(VR_h1_cy);
     par[CTL_PAR_h_cxx] = R(VR_h1_cxx);
     par[CTL_PAR_h_cxy] = R(VR_h1_cxy);
     par[CTL_PAR_h_cyy] = R(VR_h1_cyy);
-    par[CTL_PAR_alpha_B] = R(VR_alpha_B);
 }
 
 static const fmi2ValueReference obstacleVRs[MAX_OBSTACLES][6] = {

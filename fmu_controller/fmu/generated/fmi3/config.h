@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{4ef7b98d-e3ed-f4ae-cb06-2a806966faba}"
+#define MODEL_GUID "{29e45e98-5d66-229d-512c-65be601e7330}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5
