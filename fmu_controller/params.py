@@ -17,11 +17,10 @@ naming ``lambda``.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
-
-import numpy as np
 
 #: Largest computation delay d (samples) of the component and the FMU.
 MAX_DELAY_SAMPLES = 1000
@@ -29,6 +28,14 @@ MAX_DELAY_SAMPLES = 1000
 MAX_OBSTACLES = 8
 #: Coefficient names of one quadratic h = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2.
 COEFFICIENT_NAMES = ("c0", "cx", "cy", "cxx", "cxy", "cyy")
+
+
+def _numpy(kind: str) -> tuple[type, ...]:
+    """numpy's scalar type ``kind`` (``"integer"``, ``"floating"``) if numpy is loaded, else
+    none: no numpy scalar exists before numpy is imported, and the parameters are checked
+    without it (the command line's parser reads them; numpy takes ~0.1 s to import)."""
+    np = sys.modules.get("numpy")
+    return (getattr(np, kind),) if np is not None else ()
 
 
 @dataclass(frozen=True)
@@ -62,14 +69,14 @@ class Bounds:
     def check(self, name: str, value: Any) -> float | int:
         """``value`` as a float (int if ``integer``), or ValueError naming ``name``."""
         if self.integer:
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            if isinstance(value, bool) or not isinstance(value, (int, *_numpy("integer"))):
                 raise ValueError(
                     f"parameter {name} ({self.description}) must be an integer "
                     f"{self.requirement()}, got {value!r}"
                 )
             value = int(value)
         else:
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, *_numpy("floating"))):
                 raise ValueError(f"parameter {name} must be a real number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"parameter {name} must be finite, got {value!r}")
@@ -290,6 +297,8 @@ class ControllerParams:
     def h(self, x: Any, y: Any) -> Any:
         """The safe-set function h(x, y) = min_i h_i(x, y) (works on arrays); with one
         obstacle the paper's h."""
+        import numpy as np
+
         each = self.h_each(x, y)
         return each[0] if len(each) == 1 else np.minimum.reduce(each)
 
