@@ -1,6 +1,6 @@
 """The native batch engine against the fmpy master, side by side in one run.
 
-1. Runs per second on the built-in study grid (``cosim.reports.study.study_configs``,
+1. Runs per second on the built-in study grid (``cosim.experiments.plans.study_configs``,
    the co-simulations, Ts > 0), each engine with a fresh cache and the same worker pool
    size; the ratio.
 2. The whole built-in study on the native engine (co-simulations and continuous
@@ -35,11 +35,12 @@ from fmpy import read_model_description
 
 from cosim.engine.master import Timing
 from cosim.engine.native import NativeMaster
+from cosim.experiments.pipeline import fmu_versions
+from cosim.experiments.plans import study_configs
 from cosim.experiments.run import controller_values, plant_values
 from cosim.experiments.scenarios import load_scenario
 from cosim.experiments.sweep import BATCH_SIZE, SweepGrid, run_one, run_sweep
 from cosim.fmus import default_fmus
-from cosim.reports.study import fmu_versions, study_configs
 from fmi_runtime.host import build_c_host, host_args
 from fmu_controller.vocabulary import CONTROL_NAMES, STATE_NAMES
 from plants import start_parameter

@@ -127,13 +127,33 @@ def test_cli_run_takes_the_coupling_and_writes_it(pair, tmp_path, capsys):
 
 def test_coupling_study_page_is_its_stored_data_rendered():
     """docs/coupling-study.md equals its rendering from docs/coupling-study.json
-    (regenerate both with `cosim coupling-study`, the page alone with --render-only)."""
+    (regenerate both with `cosim coupling-study --doc docs/coupling-study.md`, the page
+    alone with --render-only)."""
     from pathlib import Path
 
-    from cosim.reports.coupling_study import DATA, PAGE, render
+    from cosim.reports.coupling_study import PAGE, data_path, render
 
-    root = Path(__file__).resolve().parents[1]
-    rows = json.loads((root / DATA).read_text())["rows"]
-    assert (root / PAGE).read_text() == render(rows), "run `cosim coupling-study --render-only`"
+    doc = Path(__file__).resolve().parents[1] / "docs" / PAGE
+    rows = json.loads(data_path(doc).read_text())["rows"]
+    assert doc.read_text() == render(rows), "run `cosim coupling-study --render-only --doc ...`"
     cell = next(r for r in rows if r["example"] == "example2" and r["Ts"] == r["h"] == 0.01)
     assert cell["jacobi"]["min_h"] < 0 < cell["gauss-seidel"]["min_h"]
+
+
+def test_coupling_study_plan_rows_are_the_pages_rows():
+    """The pipeline's rows of the coupling plan reshape into the page's rows: one per
+    example, Ts and h, with both coupling orders."""
+    from cosim.experiments.plans import STEPS_PER_SAMPLE, coupling_configs
+    from cosim.experiments.sweep import flat_config
+    from cosim.reports.coupling_study import coupling_rows
+
+    configs = coupling_configs()
+    runs = []
+    for cfg in configs:
+        sc = cfg.scenario_object()
+        assert sc.controller == "qp" and sc.plant_steps_per_sample in STEPS_PER_SAMPLE
+        row = flat_config(cfg) | {"plant_step": sc.Ts / sc.plant_steps_per_sample}
+        runs.append(row | {"min_h": 1.0, "t_violation": None, "complete": True})
+    rows = coupling_rows(runs)
+    assert len(rows) == len(configs) // len(COUPLINGS)
+    assert all(set(COUPLINGS) <= set(r) for r in rows)

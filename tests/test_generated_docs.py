@@ -79,9 +79,8 @@ def test_study_includes_the_deadlock_remedy(study_data):
     """``blocked``: the paper's QP and ``qp+detour`` over Ts x d and in continuous time, in
     the findings, the tables, the remedy's paragraph and the figures."""
     from cosim.experiments.goal_benchmark import row_variant
+    from cosim.experiments.plans import BLOCKED_SCENARIO, STUDY_DELAYS, STUDY_TS, study_configs
     from cosim.experiments.sweep import flat_config
-    from cosim.reports.study import BLOCKED_SCENARIO, study_configs
-    from cosim.reports.study_rows import STUDY_DELAYS, STUDY_TS
 
     blocked = [c for c in study_configs() if c.scenario == BLOCKED_SCENARIO]
     refs = [flat_config(c) for c in blocked if c.continuous]

@@ -122,7 +122,7 @@ def test_grid_of_runs(tmp_path):
     assert not any(d == 0 and "predict" in v for _, d, v in variants)
     assert len(configs) == 2 + 2 * (2 + 4)
     explicit = benchmark_configs(paths, Ts=(0.01,), delays=(1,), variants=["qp+margin"])
-    assert {row_variant(c.__dict__) for c in explicit} == {"qp", "qp+margin"}
+    assert {row_variant(flat_config(c)) for c in explicit} == {"qp", "qp+margin"}
     with pytest.raises(ValueError, match="unknown variant 'pmn'"):
         benchmark_configs(paths, variants=["pmn"])
 
@@ -184,8 +184,8 @@ def test_page_is_rendered_from_the_data_alone(benchmark_dir, capsys):
     [
         (["--obstacles", "4"], "--obstacles must be integers in 0..3, got 4"),
         (["--n", "0"], "--n must be an integer >= 1, got 0"),
-        (["--ts", "0"], "--ts must be sample periods > 0 s"),
-        (["--delay-samples", "-1"], "--delay-samples must be integers >= 0"),
+        (["--ts", "0"], "--ts: parameter Ts (sample period Ts in s) must be > 0, got 0.0"),
+        (["--delay-samples", "-1"], "--delay-samples: parameter delay_samples"),
         (["--stop-time", "-2"], "--stop-time must be > 0 s"),
         (["--variants", "qp+bogus"], "--variants: unknown variant 'qp+bogus'"),
     ],

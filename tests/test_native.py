@@ -113,15 +113,18 @@ def test_plant_with_other_inputs_is_refused_like_the_fmpy_master(paths, fmus):
 def test_refused_value_at_initialization_is_the_same_error(paths):
     timing = Timing(0.1, 0.01)
     bad = PLANT_VALUES | {"integratorTolerance": 1.0}
+    ts = {"Ts": 0.01}  # the controller's sample period, an ordinary parameter
     with pytest.raises(master.FMUCallError) as fmpy_error:
-        cosimulate(paths["controller"], paths["plant"], timing, plant_values=bad)
+        cosimulate(
+            paths["controller"], paths["plant"], timing, controller_values=ts, plant_values=bad
+        )
     with NativeMaster(paths["controller"], paths["plant"]) as native:
         with pytest.raises(master.FMUCallError) as native_error:
-            native.run(timing, plant_values=bad)
+            native.run(timing, controller_values=ts, plant_values=bad)
         assert native_error.value.result is None
         assert str(native_error.value) == str(fmpy_error.value)
         assert "out of range" in str(native_error.value)
-        assert native.run(timing, plant_values=PLANT_VALUES).complete  # usable afterwards
+        assert native.run(timing, controller_values=ts, plant_values=PLANT_VALUES).complete
 
 
 def _binary(fmu_dir: Path, identifier: str) -> Path:
@@ -219,7 +222,10 @@ def test_fmu_error_mid_run_gives_the_same_failed_row(paths, failing_plant, tmp_p
     # in a batched sweep the failed run is a row, and no other run is lost
     from functools import partial
 
-    batch = [replace(configs[1], Ts=ts) for ts in (1e-2, 2e-2, 5e-2)]
+    batch = [
+        RunConfig.of("example1", controller="qp", Ts=ts, stop_time=1.0, engine="native")
+        for ts in (1e-2, 2e-2, 5e-2)
+    ]
     result = run_sweep(
         batch, tmp_path, jobs=1, run=partial(run_one, fmus=fmus), batch_size=3, progress=False
     )

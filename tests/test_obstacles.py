@@ -32,9 +32,7 @@ def with_obstacles(n: int, u1_max: float = 0.0, u2_max: float = 0.0):
         disc(4 * np.cos(2 * np.pi * k / 7), 4 * np.sin(2 * np.pi * k / 7), 0.6)
         for k in range(n - 1)
     )
-    return EXAMPLE2.replace(
-        obstacles=(*EXAMPLE2.obstacles, *extra), u1_max=u1_max, u2_max=u2_max
-    )
+    return EXAMPLE2.replace(obstacles=(*EXAMPLE2.obstacles, *extra), u1_max=u1_max, u2_max=u2_max)
 
 
 def safe_states(params, rng, n):

@@ -12,11 +12,12 @@ import pytest
 from scipy.stats import binomtest
 
 from cosim.cli import main
+from cosim.experiments import plans
 from cosim.experiments.ic_region import Region, RegionError, sample_initial_states
+from cosim.experiments.pipeline import fmu_versions
 from cosim.experiments.scenarios import load_scenario
 from cosim.experiments.sweep import run_one, run_sweep
 from cosim.reports import statistics
-from cosim.reports.study import fmu_versions
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "statistical-study.md"
@@ -73,16 +74,16 @@ def test_committed_page_is_the_rendering_of_its_stored_data():
 @pytest.fixture
 def small_study(monkeypatch):
     """A small grid: two sample periods, d = 0, one variant."""
-    monkeypatch.setattr(statistics, "STATS_TS", (2e-2, 1e-1))
-    monkeypatch.setattr(statistics, "STATS_DELAYS", (0,))
-    monkeypatch.setattr(statistics, "STATS_VARIANTS", ("qp",))
+    monkeypatch.setattr(plans, "STATS_TS", (2e-2, 1e-1))
+    monkeypatch.setattr(plans, "STATS_DELAYS", (0,))
+    monkeypatch.setattr(plans, "STATS_VARIANTS", ("qp",))
 
 
 def test_interrupted_statistical_study_resumes_from_its_cache(small_study, fmus, tmp_path, capsys):
     from cosim.fmus import default_fmus
 
     paths = {k: str(v) for k, v in default_fmus().items()}
-    configs = statistics.stats_configs(n=3, seed=5)
+    configs = plans.stats_configs(n=3, seed=5)
     assert len(configs) == 2 * 2 * 3
     # "interrupted": only the first batches finished before the stop
     run_sweep(
@@ -96,12 +97,12 @@ def test_interrupted_statistical_study_resumes_from_its_cache(small_study, fmus,
     )
     doc = tmp_path / "stats.md"
     args = ["study", "--random-ics", "3", "--seed", "5", "--out", str(tmp_path / "out")]
-    args += ["--stats-doc", str(doc), "--stats-figures", str(tmp_path / "fig"), "--quiet"]
+    args += ["--doc", str(doc), "--figures", str(tmp_path / "fig"), "--quiet"]
     assert main([*args, "--jobs", "1"]) == 0
     assert "12 runs (5 cached), 0 failed" in capsys.readouterr().out
     data = json.loads(statistics.data_path(doc).read_text())
     assert sum(c["n"] for c in data["cells"]) == 12 and data["info"]["engine"] == "native"
-    assert len((tmp_path / "out" / "statistics.jsonl").read_text().splitlines()) == 12
+    assert len((tmp_path / "out" / "statistics-rows.jsonl").read_text().splitlines()) == 12
     assert (tmp_path / "fig" / "violation_probability_example2.png").is_file()
     page = doc.read_text()
     doc.unlink()

@@ -9,9 +9,10 @@ from concurrent.futures import ThreadPoolExecutor
 import pytest
 
 from cosim.cli import main
+from cosim.experiments.pipeline import prepare_runner
 from cosim.experiments.scenarios import load_scenario
 from cosim.experiments.sweep import RunConfig, SweepGrid, random_initial_states, run_sweep
-from cosim.reports.study import prepare_runner, write_figures, write_sweep
+from cosim.reports.study import write_figures, write_sweep
 
 
 def test_grid_is_the_cartesian_product_with_random_ics():

@@ -107,18 +107,17 @@ def _cmd_architecture(args: argparse.Namespace) -> int:
     setting is spelled; --graph draws the graph."""
     from cosim import architecture, spelling
 
-    graph = architecture.scan(args.root)
+    root = args.root or architecture.ROOT
+    graph = architecture.scan(root)
     print(architecture.table(), end="\n\n")
     print("\n".join(architecture.report(graph)))
-    print("\n".join(spelling.report(args.root)))
+    print("\n".join(spelling.report(root)))
     if args.graph:
         print(f"wrote {architecture.draw(graph, args.graph)}")
     return 1 if args.check and not architecture.clean(graph) else 0
 
 
 def add_architecture(subparsers: argparse._SubParsersAction) -> None:
-    from cosim.architecture import ROOT
-
     p = subparsers.add_parser(
         "architecture", help="the layer order, the import graph and its violations and cycles"
     )
@@ -128,5 +127,5 @@ def add_architecture(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="exit 1 on any violation of the layer order, cycle or unassigned module",
     )
-    p.add_argument("--root", default=ROOT, help="project tree to analyse (default: this one)")
+    p.add_argument("--root", help="project tree to analyse (default: this one)")
     p.set_defaults(func=_cmd_architecture)

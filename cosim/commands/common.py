@@ -95,6 +95,54 @@ def parse_assignment(text: str) -> tuple[str, float]:
         raise ValueError(f"--param expects NAME=NUMBER, got {text!r}") from None
 
 
+def execution(args: argparse.Namespace):
+    """How a study command's runs execute (``cosim.experiments.pipeline.Execution``):
+    the options of ``add_engine_options`` and ``--quiet``."""
+    from cosim.experiments.pipeline import Execution
+
+    return Execution(
+        fmu_dir=args.fmu_dir,
+        cache=args.cache,
+        jobs=args.jobs,
+        batch_size=getattr(args, "batch_size", None),
+        run_timeout=args.run_timeout,
+        progress=not args.quiet,
+    )
+
+
+def page_targets(args: argparse.Namespace, page: str, figures: str) -> tuple[Path, Path]:
+    """(page, figure directory) of a study command: ``--doc`` or ``OUT/<page>``, and
+    ``--figures`` or ``figures/<figures>`` next to the page."""
+    doc = Path(args.doc) if args.doc else Path(args.out) / page
+    return doc, Path(args.figures) if args.figures else doc.parent / "figures" / figures
+
+
+def page_info(data: dict) -> dict:
+    """What a study page states about its invocation, from the pipeline's data."""
+    info = data["info"]
+    keys = ("runs", "computed", "failed", "jobs", "engine")
+    return {k: info[k] for k in keys} | {"wall_time_s": info["sweep_wall_time_s"]}
+
+
+def summary_line(data: dict, target: object) -> str:
+    """``N runs (C cached), F failed, T s -> target`` of an executed plan."""
+    info = data["info"]
+    return (
+        f"{info['runs']} runs ({info['cached']} cached), {info['failed']} failed, "
+        f"{info['sweep_wall_time_s']:.1f} s -> {target}"
+    )
+
+
+def report_failures(data: dict) -> int:
+    """Print every failed run of an executed plan, naming it and its reason, on stderr;
+    the exit code: 1 if any failed, else 0."""
+    from cosim.experiments.pipeline import failure_lines
+
+    for line in failure_lines(data["failed"]):
+        print(line, file=sys.stderr)
+    return 1 if data["failed"] else 0
+
+
 def fail(command: str, exc: BaseException, code: int) -> int:
     print(f"cosim {command}: error: {exc}", file=sys.stderr)
     return code
@@ -119,7 +167,7 @@ def add_fmu_dir(p: argparse.ArgumentParser) -> None:
 def add_engine_options(p: argparse.ArgumentParser) -> None:
     """How sweep and study execute their runs: --jobs, --cache, --fmu-dir, --engine,
     --batch-size, --run-timeout."""
-    from cosim.experiments.sweep import ENGINES
+    from cosim.engine import ENGINES
 
     p.add_argument("--jobs", type=int, help="worker processes (default: the machine's cores)")
     p.add_argument("--cache", help="run cache directory (default: OUT/cache)")

@@ -4,9 +4,15 @@ variant in continuous time and sampled, ``DIR/goal-reaching.md`` with its data a
 from __future__ import annotations
 
 import argparse
-import sys
 
-from cosim.commands.common import add_fmu_dir, add_settings, check_setting_axes, fail
+from cosim.commands.common import (
+    add_fmu_dir,
+    add_settings,
+    check_setting_axes,
+    execution,
+    fail,
+    report_failures,
+)
 from fmu_controller.settings import SETTING
 
 #: The sampled runs' axes (continuous time is always run besides).
@@ -43,7 +49,7 @@ def _check(args: argparse.Namespace) -> str | None:
 
 def reproducing_argv(args: argparse.Namespace) -> list[str]:
     """The command that draws and runs the same benchmark, every choice spelled out."""
-    from cosim.experiments.goal_benchmark import STOP_TIME
+    from cosim.experiments.goal_defaults import STOP_TIME
 
     argv = ["cosim", "benchmark-goal", "--n", str(args.n), "--obstacles"]
     argv += [str(k) for k in dict.fromkeys(args.obstacles)]
@@ -65,9 +71,7 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
         data_path,
         run_benchmark,
     )
-    from cosim.experiments.run import provenance
     from cosim.reports.goal_page import command_line, write_page
-    from cosim.reports.study import prepare_runner
 
     out = Path(args.out)
     if args.render_only:
@@ -81,10 +85,6 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
     if problem is not None:
         return fail("benchmark-goal", problem, 2)
     try:
-        run, versions = prepare_runner(args.fmu_dir)
-    except (OSError, ValueError, RuntimeError) as exc:
-        return fail("benchmark-goal", exc, 2)
-    try:
         data = run_benchmark(
             out,
             n=args.n,
@@ -95,16 +95,10 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
             seed=args.seed,
             stop_time=args.stop_time or STOP_TIME,
             engine=args.engine,
-            jobs=args.jobs,
-            run_timeout=args.run_timeout,
-            run=run,
-            versions=versions,
-            provenance=provenance(),
-            progress=not args.quiet,
+            how=execution(args),
             command=command_line(reproducing_argv(args)),
-            cache=args.cache,
         )
-    except (DrawError, ValueError) as exc:
+    except (DrawError, ValueError, OSError, RuntimeError) as exc:
         return fail("benchmark-goal", exc, 2)
     page = write_page(out)
     info = data["info"]
@@ -112,15 +106,12 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
         f"{info['runs']} runs ({info['cached']} cached), {info['failed']} failed, "
         f"{info['wall_time_s']:.1f} s -> {page}, {data_path(out)}"
     )
-    for failure in data["failed"][:10]:
-        print(
-            f"failed: {failure['scenario']} Ts={failure['Ts']}: {failure['error']}", file=sys.stderr
-        )
-    return 1 if data["failed"] else 0
+    return report_failures(data)
 
 
 def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
-    from cosim.experiments.goal_benchmark import (
+    from cosim.engine import ENGINES
+    from cosim.experiments.goal_defaults import (
         BASE_VARIANTS,
         DEFAULT_DELAYS,
         DEFAULT_N,
@@ -129,7 +120,6 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         SAMPLED_VARIANTS,
         STOP_TIME,
     )
-    from cosim.experiments.sweep import ENGINES
 
     p = subparsers.add_parser(
         "benchmark-goal",

@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from cosim.commands.common import (
     add_engine_options,
     add_fmu_dir,
     add_settings,
+    execution,
     fail,
+    page_info,
+    page_targets,
+    report_failures,
     setting_axes,
+    summary_line,
 )
 from fmu_controller.settings import SETTINGS
 from fmu_controller.vocabulary import EXAMPLES, MODES
@@ -21,10 +25,10 @@ SWEEP_TS = (1e-3, 1e-2)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    """A grid of co-simulations: sweep.csv, sweep.json and figures into ``args.out``."""
+    """A grid of co-simulations: sweep.csv, sweep.json, figures and the data into OUT."""
     from cosim.engine.timing import COUPLINGS
-    from cosim.experiments.sweep import BATCH_SIZE, ENGINES, SweepGrid, run_sweep
-    from cosim.reports.study import prepare_runner
+    from cosim.experiments.pipeline import Plan, execute
+    from cosim.experiments.sweep import ENGINES, SweepGrid
     from cosim.reports.sweep_outputs import write_sweep_outputs
 
     grid = SweepGrid(
@@ -38,34 +42,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         engine=args.engine or ENGINES[0],
         coupling=args.coupling or COUPLINGS[0],
     )
-    try:
-        configs = grid.configs()
-        for cfg in configs:
-            cfg.scenario_object()  # validate every configuration before running any
-        run, versions = prepare_runner(args.fmu_dir)
-    except (ValueError, OSError) as exc:
-        print(f"cosim sweep: {exc}", file=sys.stderr)
-        return 2
     out = Path(args.out)
-    cache = args.cache or out / "cache"
-    result = run_sweep(
-        configs,
-        cache,
-        jobs=args.jobs,
-        progress=not args.quiet,
-        versions=versions,
-        run=run,
-        batch_size=args.batch_size or BATCH_SIZE[grid.engine],
-        run_timeout=args.run_timeout,
-    )
-    write_sweep_outputs(out, result.rows, cache)  # the figures drawn again only if changed
-    print(
-        f"{len(result.rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
-        f"{result.wall_time_s:.1f} s -> {out / 'sweep.csv'}"
-    )
-    for failure in result.failed:
-        print(f"failed: {failure}", file=sys.stderr)
-    return 1 if result.failed else 0
+    how = execution(args)
+    try:
+        data = execute(Plan("sweep", grid.configs()), out, how)
+    except (ValueError, OSError, RuntimeError) as exc:
+        return fail("sweep", exc, 2)
+    write_sweep_outputs(out, data["rows"], how.cache or out / "cache")  # figures if changed
+    print(summary_line(data, out / "sweep.csv"))
+    return report_failures(data)
 
 
 def add_sweep(subparsers: argparse._SubParsersAction) -> None:
@@ -105,77 +90,62 @@ def add_sweep(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    """The default sweep, docs/sample-rate-study.md and the data it is rendered from
-    (``--render-only``: the page from its stored data alone, nothing run)."""
-    import os
+    """The sample-rate study: its runs, OUT/sample-rate-study.md (or ``--doc``), its
+    figures and the data it is rendered from (``--render-only``: the page from its stored
+    data alone, nothing run)."""
     from dataclasses import replace
 
-    from cosim.experiments.sweep import BATCH_SIZE, ENGINES, run_sweep
-    from cosim.reports.study import (
-        prepare_runner,
-        study_configs,
-        study_data_path,
-        write_study,
-        write_study_page,
-        write_sweep,
-    )
+    from cosim.experiments.pipeline import Plan, execute
+    from cosim.experiments.plans import study_configs
+    from cosim.experiments.sweep import ENGINES
+    from cosim.reports.study import study_data_path, write_study, write_study_page, write_sweep
 
     if args.random_ics:
         return _statistical_study(args)
     if args.scenario:
         return _user_study(args)
+    doc, figures = page_targets(args, "sample-rate-study.md", "study")
     if args.render_only:
         try:
-            doc = write_study_page(args.doc)
+            doc = write_study_page(doc)
         except (OSError, ValueError, KeyError) as exc:
             return fail("study", exc, 2)
         print(f"{study_data_path(doc)} -> {doc}")
         return 0
     engine = args.engine or ENGINES[0]
-    run, versions = prepare_runner(args.fmu_dir)
     out = Path(args.out)
-    result = run_sweep(
-        [replace(c, engine=engine) for c in study_configs()],
-        args.cache or out / "cache",
-        jobs=args.jobs,
-        progress=not args.quiet,
-        versions=versions,
-        run=run,
-        batch_size=args.batch_size or BATCH_SIZE[engine],
-        run_timeout=args.run_timeout,
-    )
-    write_sweep(out, result.rows)
-    computed = len(result.rows) - result.cached
-    info = {
-        "wall_time_s": result.wall_time_s,
-        "runs": len(result.rows),
-        "computed": computed,
-        "failed": len(result.failed),
-        "jobs": (args.jobs or os.cpu_count()) if computed else None,
-        "engine": engine,
-    }
-    doc = write_study(args.doc, result.rows, args.figures, info)
-    print(
-        f"{len(result.rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
-        f"{result.wall_time_s:.1f} s -> {doc}, {study_data_path(doc)}"
-    )
-    return 1 if result.failed else 0
+    plan = Plan("study", [replace(c, engine=engine) for c in study_configs()])
+    try:
+        data = execute(plan, out, execution(args))
+    except (ValueError, OSError, RuntimeError) as exc:
+        return fail("study", exc, 2)
+    write_sweep(out, data["rows"])
+    doc = write_study(doc, data["rows"], figures, page_info(data))
+    print(summary_line(data, f"{doc}, {study_data_path(doc)}"))
+    return report_failures(data)
 
 
 def add_study(subparsers: argparse._SubParsersAction) -> None:
     from cosim.reports.study_rows import STUDY_DELAYS, STUDY_TS
 
     p = subparsers.add_parser("study", help="the sample-rate study: sweep + docs page")
-    p.add_argument("--out", default="out/study", help="sweep.csv, sweep.json, cache")
+    p.add_argument(
+        "--out",
+        default="out/study",
+        help="everything the study writes: the runs' data, sweep.csv, sweep.json, the cache "
+        "and (unless --doc) the page and its figures (default: out/study)",
+    )
     p.add_argument(
         "--doc",
-        default="docs/sample-rate-study.md",
-        help="the page; its data (rows, info, figure paths) goes next to it as .json",
+        metavar="PAGE.md",
+        help="write the page here instead of OUT (the project's own: docs/sample-rate-study.md, "
+        "with --random-ics docs/statistical-study.md); its data goes next to it as .json",
     )
     p.add_argument(
         "--figures",
-        default="docs/figures/study",
-        help="figure directory of the page (default: docs/figures/study)",
+        metavar="DIR",
+        help="figure directory of the page (default: figures/study, with --random-ics "
+        "figures/statistics, next to the page)",
     )
     p.add_argument(
         "--render-only",
@@ -231,15 +201,13 @@ def add_study(subparsers: argparse._SubParsersAction) -> None:
 
 def _user_study(args: argparse.Namespace) -> int:
     """``cosim study --scenario FILE...``: the sweep of those scenarios and OUT/study.md."""
-    from cosim.experiments.sweep import BATCH_SIZE, ENGINES, run_sweep
-    from cosim.reports.study import (
-        prepare_runner,
-        sweep_configs,
-        write_report,
-        write_sweep,
-    )
+    from cosim.experiments.pipeline import Plan, execute
+    from cosim.experiments.plans import sweep_configs
+    from cosim.experiments.sweep import ENGINES
+    from cosim.reports.study import write_report, write_sweep
 
     engine = args.engine or ENGINES[0]
+    out = Path(args.out)
     try:
         configs = sweep_configs(
             args.scenario,
@@ -250,106 +218,44 @@ def _user_study(args: argparse.Namespace) -> int:
             engine,
             args.stop_time,
         )
-        for cfg in configs:
-            cfg.scenario_object()  # validate every configuration before running any
-        run, versions = prepare_runner(args.fmu_dir)
-    except (ValueError, OSError) as exc:
+        data = execute(Plan("sweep", configs), out, execution(args))
+    except (ValueError, OSError, RuntimeError) as exc:
         return fail("study", exc, 2)
-    out = Path(args.out)
-    result = run_sweep(
-        configs,
-        args.cache or out / "cache",
-        jobs=args.jobs,
-        progress=not args.quiet,
-        versions=versions,
-        run=run,
-        batch_size=args.batch_size or BATCH_SIZE[engine],
-        run_timeout=args.run_timeout,
-    )
-    write_sweep(out, result.rows)
-    doc = write_report(out, result.rows)
-    print(
-        f"{len(result.rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
-        f"{result.wall_time_s:.1f} s -> {doc}"
-    )
-    for failure in result.failed:
-        print(
-            f"failed: {failure['scenario']} {failure['controller']} Ts={failure['Ts']}: "
-            f"{failure['error']}",
-            file=sys.stderr,
-        )
-    return 1 if result.failed else 0
+    write_sweep(out, data["rows"])
+    doc = write_report(out, data["rows"])
+    print(summary_line(data, doc))
+    return report_failures(data)
 
 
 def _statistical_study(args: argparse.Namespace) -> int:
-    """``cosim study --random-ics N``: the runs (rows streamed to OUT/statistics.jsonl,
-    cached per batch), docs/statistical-study.md and its data."""
-    import json
-    import os
-
+    """``cosim study --random-ics N``: the runs (every row streamed to
+    OUT/statistics-rows.jsonl), OUT/statistical-study.md (or ``--doc``) and its data."""
     from cosim.experiments.ic_region import RegionError
-    from cosim.experiments.sweep import BATCH_SIZE, run_sweep
-    from cosim.reports.statistics import (
-        data_path,
-        stats_configs,
-        write_statistics,
-        write_statistics_page,
-    )
-    from cosim.reports.study import prepare_runner
+    from cosim.experiments.pipeline import Plan, execute
+    from cosim.experiments.plans import stats_configs
+    from cosim.reports.statistics import data_path, write_statistics, write_statistics_page
 
+    doc, figures = page_targets(args, "statistical-study.md", "statistics")
     if args.render_only:
         try:
-            doc = write_statistics_page(args.stats_doc)
+            doc = write_statistics_page(doc)
         except (OSError, ValueError, KeyError) as exc:
             return fail("study", exc, 2)
         print(f"{data_path(doc)} -> {doc}")
         return 0
     engine = args.engine or "native"
-    try:
-        configs = stats_configs(args.random_ics, args.seed, engine)
-    except RegionError as exc:
-        return fail("study", exc, 2)
-    run, versions = prepare_runner(args.fmu_dir)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     keep = ("scenario", *(s.name for s in SETTINGS))
     keep += ("violated", "complete", "converged", "undesirable_equilibrium", "stuck", "t_rho_001")
-    rows: list[dict] = []
-    with (out / "statistics.jsonl").open("w", encoding="utf-8") as stream:
-
-        def sink(_: int, row: dict) -> None:
-            stream.write(json.dumps(row) + "\n")
-            rows.append({k: row[k] for k in keep})
-
-        result = run_sweep(
-            configs,
-            args.cache or out / "cache",
-            jobs=args.jobs,
-            progress=not args.quiet,
-            versions=versions,
-            run=run,
-            batch_size=args.batch_size or 4 * BATCH_SIZE[engine],
-            sink=sink,
-            run_timeout=args.run_timeout,
-        )
-    computed = len(rows) - result.cached
-    info = {
-        "wall_time_s": result.wall_time_s,
-        "runs": len(rows),
-        "computed": computed,
-        "failed": len(result.failed),
-        "jobs": (args.jobs or os.cpu_count()) if computed else None,
-        "engine": engine,
-        "seed": args.seed,
-    }
-    doc = write_statistics(args.stats_doc, rows, args.stats_figures, info)
-    print(
-        f"{len(rows)} runs ({result.cached} cached), {len(result.failed)} failed, "
-        f"{result.wall_time_s:.1f} s -> {doc}, {data_path(doc)}"
-    )
-    for failure in result.failed[:10]:
-        print(f"failed: {failure}", file=sys.stderr)
-    return 1 if result.failed else 0
+    try:
+        configs = stats_configs(args.random_ics, args.seed, engine)
+        plan = Plan("statistics", configs, {"seed": args.seed}, batch_scale=4, keep=keep)
+        data = execute(plan, Path(args.out), execution(args))
+    except (RegionError, ValueError, OSError, RuntimeError) as exc:
+        return fail("study", exc, 2)
+    info = page_info(data) | {"seed": args.seed}
+    doc = write_statistics(doc, data["rows"], figures, info)
+    print(summary_line(data, f"{doc}, {data_path(doc)}"))
+    return report_failures(data)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -377,15 +283,23 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_coupling_study(args: argparse.Namespace) -> int:
-    """docs/coupling-study.md and its data (``--render-only``: the page from the data)."""
+    """OUT/coupling-study.md (or ``--doc``) and its data (``--render-only``: the page from
+    the data)."""
+    from cosim.experiments.pipeline import Execution, Plan, execute
+    from cosim.experiments.plans import coupling_configs
     from cosim.reports import coupling_study
 
-    if args.render_only:
-        print(f"wrote {coupling_study.render_page(args.root)}")
-        return 0
-    rows = coupling_study.coupling_rows(args.fmu_dir)
-    print(f"wrote {coupling_study.write(rows, args.root)}")
-    return 0
+    doc = Path(args.doc) if args.doc else Path(args.out) / coupling_study.PAGE
+    try:
+        if args.render_only:
+            print(f"wrote {coupling_study.render_page(doc)}")
+            return 0
+        how = Execution(fmu_dir=args.fmu_dir, jobs=args.jobs, progress=not args.quiet)
+        data = execute(Plan("coupling", coupling_configs()), Path(args.out), how)
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:
+        return fail("coupling-study", exc, 2)
+    print(f"wrote {coupling_study.write(coupling_study.coupling_rows(data['rows']), doc)}")
+    return report_failures(data)
 
 
 def add_coupling_study(subparsers: argparse._SubParsersAction) -> None:
@@ -394,7 +308,20 @@ def add_coupling_study(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--render-only", action="store_true", help="re-render from the stored data")
     add_fmu_dir(p)
-    p.add_argument("--root", default=".", help="project root holding docs/ (default: .)")
+    p.add_argument("--jobs", type=int, help="worker processes (default: the machine's cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or progress lines")
+    p.add_argument(
+        "--out",
+        default="out/coupling",
+        help="everything it writes: the runs' data, the cache and (unless --doc) the page "
+        "(default: out/coupling)",
+    )
+    p.add_argument(
+        "--doc",
+        metavar="PAGE.md",
+        help="write the page here instead (the project's: docs/coupling-study.md); its data "
+        "goes next to it as .json",
+    )
     p.set_defaults(func=_cmd_coupling_study)
 
 
@@ -416,7 +343,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def add_demo(subparsers: argparse._SubParsersAction) -> None:
-    from cosim.reports.demo import DEMO_PERIODS
+    from cosim.reports.demo_defaults import DEMO_PERIODS
 
     p = subparsers.add_parser("demo", help="the demo: out/report.md")
     p.add_argument("--out", default="out", help="output directory (default: out)")

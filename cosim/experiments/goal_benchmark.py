@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -46,6 +46,15 @@ from typing import Any
 import numpy as np
 
 from cosim.engine.results import atomic_writer, write_json
+from cosim.experiments.goal_defaults import (
+    BASE_VARIANTS,
+    DEFAULT_DELAYS,
+    DEFAULT_N,
+    DEFAULT_OBSTACLES,
+    DEFAULT_TS,
+    SAMPLED_VARIANTS,
+    STOP_TIME,
+)
 from cosim.experiments.obstacles import ellipse_coefficients
 from cosim.experiments.scenarios import Scenario, document_toml
 from fmu_controller.params import ControllerParams
@@ -80,18 +89,9 @@ STARTS_STREAM = 1000
 FAR_OBSTACLE = {"center": (50.0, 0.0), "semi_axes": (1.0, 1.0), "angle_deg": 0.0}
 #: The controller parameters of every drawn scenario besides its obstacles.
 PARAMS = {"H_v": 1.0, "H_omega": 1.0}
-STOP_TIME = 20.0
 #: The continuous runs end where rho < REST_RHO (100 times below the parking threshold)
 #: and hold the state (``reference.simulate_reference``, ``rest_rho``).
 REST_RHO = 1e-5
-DEFAULT_N = 200
-DEFAULT_OBSTACLES = (1, 2)
-DEFAULT_TS = (0.01,)
-DEFAULT_DELAYS = (1,)
-#: Variants run in continuous time and sampled.
-BASE_VARIANTS = ("qp", "qp+detour")
-#: Variants of the project's sampled-data tools, run at the sampled points with d > 0.
-SAMPLED_VARIANTS = ("qp+margin+predict", "qp+margin+predict+detour")
 #: The paper's QP: the baseline of every group.
 BASELINE = "qp"
 #: Keep every DECIMATE-th point of the example's 1 ms paths in the stored data.
@@ -471,48 +471,30 @@ def run_benchmark(
     seed: int = 0,
     stop_time: float = STOP_TIME,
     engine: str = "native",
-    jobs: int | None = None,
-    run_timeout: float | None = None,
-    run: Callable | None = None,
-    versions: str = "",
-    provenance: dict[str, Any] | None = None,
-    progress: bool = True,
+    how: Any = None,
     command: str = "",
-    cache: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Draw, write the scenario files, run every configuration (``run_sweep``, cached in
-    ``cache``, default ``out_dir/cache``), re-simulate the example's paths and write
-    ``out_dir/goal_benchmark.json``; return its data.
+    """Draw, write the scenario files, run every configuration through the study pipeline
+    (``cosim.experiments.pipeline.execute`` with ``how``, an ``Execution``: cached in
+    ``OUT/cache`` by default), re-simulate the example's paths and write
+    ``out_dir/goal_benchmark.json``; return its data."""
+    from cosim.experiments.pipeline import Execution, Plan, execute
 
-    ``run``/``versions``: the run function bound to the FMUs and their versions
-    (``cosim.reports.study.prepare_runner``); ``provenance``: the project's versions.
-    """
-    from cosim.experiments.sweep import BATCH_SIZE, run_one, run_sweep
-
+    how = how or Execution()
     started = time.perf_counter()
     out = Path(out_dir)
     draws = [d for k in obstacles for d in draw_scenarios(n, k, seed)]
     paths = write_scenarios(out, draws, stop_time)
     configs = benchmark_configs(paths, Ts, delays, variants, stop_time, engine)
-    for cfg in configs[: len(set(paths))]:
-        cfg.scenario_object()  # the files load back (validated)
-    result = run_sweep(
-        configs,
-        Path(cache) if cache is not None else out / "cache",
-        jobs=jobs,
-        progress=progress,
-        versions=versions,
-        run=run or run_one,
-        batch_size=BATCH_SIZE[engine],
-        run_timeout=run_timeout,
-    )
-    picked = pick_example(result.rows)
+    result = execute(Plan("goal_runs", configs), out, how)
+    picked = pick_example(result["rows"])
     example = None
     if picked is not None:
-        if progress:
+        if how.progress:
             print(f"benchmark-goal: paths of {Path(picked[0]).name}", file=sys.stderr)
         example = example_paths(*picked)
-    computed = [r for r in result.rows if r.get("wall_time_s") is not None]
+    computed = [r for r in result["rows"] if r.get("wall_time_s") is not None]
+    run_info = result["info"]
     info = {
         "command": command,
         "n": n,
@@ -523,20 +505,20 @@ def run_benchmark(
         "seed": seed,
         "stop_time": stop_time,
         "engine": engine,
-        "jobs": jobs,
+        "jobs": how.jobs,
         "runs": len(configs),
-        "cached": result.cached,
-        "failed": len(result.failed),
+        "cached": run_info["cached"],
+        "failed": run_info["failed"],
         "wall_time_s": time.perf_counter() - started,
-        "sweep_wall_time_s": result.wall_time_s,
+        "sweep_wall_time_s": run_info["sweep_wall_time_s"],
         "median_wall_time_continuous_s": _median(
             [r["wall_time_s"] for r in computed if r["Ts"] == 0.0]
         ),
         "median_wall_time_sampled_s": _median(
             [r["wall_time_s"] for r in computed if r["Ts"] > 0.0]
         ),
-        "versions": provenance or {},
-        "fmu_versions": versions,
+        "versions": run_info["versions"],
+        "fmu_versions": run_info["fmu_versions"],
     }
     rules = {
         "start_distance": list(START_DISTANCE),
@@ -558,8 +540,8 @@ def run_benchmark(
         "rules": rules,
         "thresholds": thresholds(),
         "scenarios": [d.as_dict() for d in draws],
-        "rows": result.rows,
-        "failed": result.failed,
+        "rows": result["rows"],
+        "failed": result["failed"],
         "example": example,
     }
     write_json(data_path(out), data)

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cosim.engine import ENGINES
 from cosim.engine.results import write_json
 from cosim.engine.timing import COUPLINGS  # not from .master: that imports fmpy
 from cosim.experiments.metrics import SUMMARY_KEYS
@@ -57,8 +58,6 @@ if TYPE_CHECKING:
 
 #: Bump when the metrics of a run change meaning (invalidates cached runs).
 CACHE_VERSION = 4
-#: The co-simulation engines: the fmpy master (the reference) and the native batch master.
-ENGINES = ("fmpy", "native")
 #: Default runs per worker task: the native engine loads the FMUs once per task's process.
 BATCH_SIZE = {"fmpy": 1, "native": 8}
 #: Largest plant communication step (s), and the fewest plant steps per sample.
@@ -103,6 +102,7 @@ class RunConfig:
     engine: str = ENGINES[0]
     coupling: str = COUPLINGS[0]  # the master's coupling order (cosim.engine.master)
     rest_rho: float | None = None  # continuous: hold the state once rho < rest_rho (reference)
+    plant_steps: int | None = None  # plant steps per sample (None: plant_steps_per_sample)
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -154,7 +154,8 @@ class RunConfig:
             out = {
                 "settings": settings,
                 "latency_steps": self.latency_steps,
-                "plant_steps_per_sample": self.plant_steps_per_sample(settings.Ts),
+                "plant_steps_per_sample": self.plant_steps
+                or self.plant_steps_per_sample(settings.Ts),
             }
         if self.initial_state is not None:
             out["initial_state"] = self.initial_state

@@ -11,34 +11,27 @@ from __future__ import annotations
 
 import json
 import os
-from itertools import product
 from pathlib import Path
 from typing import Any
 
-from cosim.engine.master import COUPLINGS
 from cosim.engine.results import atomic_writer, write_json
-from cosim.experiments.run import run_scenario
-from cosim.experiments.scenarios import load_scenario
-from fmu_controller.vocabulary import EXAMPLES
+from cosim.engine.timing import COUPLINGS
 
-#: The grid: sample periods (s) and communication steps per sample.
-SAMPLE_PERIODS = (1e-3, 1e-2, 2e-2)
-STEPS_PER_SAMPLE = (1, 10)
-PAGE = Path("docs") / "coupling-study.md"
-DATA = PAGE.with_suffix(".json")
+#: The page's file name (the project's: docs/coupling-study.md); its data is next to it.
+PAGE = "coupling-study.md"
 
 
-def coupling_rows(fmu_dir: str | os.PathLike | None = None) -> list[dict[str, Any]]:
-    """One row per example, Ts, K: min h and the time of violation under each coupling."""
-    rows = []
-    for name, Ts, K in product(EXAMPLES, SAMPLE_PERIODS, STEPS_PER_SAMPLE):
-        s = load_scenario(name).replace(controller="qp", Ts=Ts, plant_steps_per_sample=K)
-        row: dict[str, Any] = {"example": name, "Ts": Ts, "h": Ts / K}
-        for coupling in COUPLINGS:
-            summary = run_scenario(s, fmu_dir=fmu_dir, coupling=coupling).summary
-            row[coupling] = {k: summary[k] for k in ("min_h", "t_violation", "complete")}
-        rows.append(row)
-    return rows
+def coupling_rows(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per example, Ts, K from the plan's run rows: min h and the time of
+    violation under each coupling."""
+    rows: dict[tuple, dict[str, Any]] = {}
+    for r in runs:
+        h = r["plant_step"]
+        row = rows.setdefault(
+            (r["scenario"], r["Ts"], h), {"example": r["scenario"], "Ts": r["Ts"], "h": h}
+        )
+        row[r["coupling"]] = {k: r[k] for k in ("min_h", "t_violation", "complete")}
+    return list(rows.values())
 
 
 def _verdict(cell: dict[str, Any]) -> str:
@@ -78,15 +71,20 @@ def render(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def write(rows: list[dict[str, Any]], root: str | os.PathLike = ".") -> Path:
-    """Write the data and the page under ``root`` (atomically); returns the page."""
-    write_json(Path(root) / DATA, {"rows": rows})
-    return render_page(root)
+def data_path(doc: str | os.PathLike) -> Path:
+    """The page's data: next to it, ``.json`` for ``.md``."""
+    return Path(doc).with_suffix(".json")
 
 
-def render_page(root: str | os.PathLike = ".") -> Path:
-    """Re-render the page from the stored data alone."""
-    rows = json.loads((Path(root) / DATA).read_text())["rows"]
-    with atomic_writer(Path(root) / PAGE) as f:
+def write(rows: list[dict[str, Any]], doc: str | os.PathLike) -> Path:
+    """Write the data and the page ``doc`` (atomically); returns the page."""
+    write_json(data_path(doc), {"rows": rows})
+    return render_page(doc)
+
+
+def render_page(doc: str | os.PathLike) -> Path:
+    """Re-render the page from its stored data alone."""
+    rows = json.loads(data_path(doc).read_text())["rows"]
+    with atomic_writer(Path(doc)) as f:
         f.write(render(rows))
-    return Path(root) / PAGE
+    return Path(doc)

@@ -31,12 +31,13 @@ from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.metrics import RHO_CONVERGED, STUCK_WINDOW, THETA_PARKED
 from cosim.experiments.scenarios import Scenario, load_scenario
 from cosim.experiments.sweep import close_pool, ignore_interrupt
+from cosim.reports.demo_defaults import DEMO_PERIODS
 from fmu_controller.settings import variant_assignment, variant_settings
 from fmu_controller.vocabulary import EXAMPLES
 from fmu_controller.vocabulary import MODES as CONTROLLERS
 
-# matplotlib, fmpy (runs, FMUs) and multiprocessing are imported where they are used:
-# the command line imports this module to build its parser (DEMO_PERIODS).
+# matplotlib (~0.6 s), fmpy (the runs, the FMUs) and multiprocessing are imported where
+# they are used.
 if TYPE_CHECKING:
     from concurrent.futures import Future
 
@@ -44,8 +45,6 @@ if TYPE_CHECKING:
 
     from cosim.experiments.run import RunResult
 
-#: Sample periods of the demo: near-continuous, the default, and one where it breaks.
-DEMO_PERIODS = (0.001, 0.01, 0.02)
 #: Plant communication step of the demo runs (s): every Ts is a multiple of it.
 DEMO_STEP = 0.001
 #: The deadlock remedy (docs/theory.md, section 7): its scenario and the two variants

@@ -21,7 +21,6 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from itertools import product
 from pathlib import Path
 from typing import Any
 
@@ -33,19 +32,10 @@ import numpy as np  # noqa: E402
 from scipy.stats import beta  # noqa: E402
 
 from cosim.engine.results import atomic_writer, write_json  # noqa: E402
-from cosim.experiments.ic_region import sample_initial_states  # noqa: E402
 from cosim.experiments.scenarios import load_scenario  # noqa: E402
-from cosim.experiments.sweep import RunConfig  # noqa: E402
 from cosim.reports.study_rows import Row, ms, variant  # noqa: E402
-from fmu_controller.settings import DEFAULT_SETTINGS, variant_settings  # noqa: E402
 from fmu_controller.vocabulary import EXAMPLES  # noqa: E402
 
-#: Defaults of the statistical study.
-DEFAULT_N = 200
-STATS_TS = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
-STATS_DELAYS = (0, 1, 2)
-#: The variants studied (``fmu_controller.settings.variant_settings``).
-STATS_VARIANTS = ("qp", "qp+margin")
 LEVEL = 0.95
 #: The safety claim: the upper bound of the violation probability at most this.
 TARGET = 0.01
@@ -65,22 +55,6 @@ def clopper_pearson(k: int, n: int, level: float = LEVEL) -> tuple[float, float]
 def min_runs(target: float = TARGET, level: float = LEVEL) -> int:
     """Fewest runs whose upper bound with no violation observed is <= ``target``."""
     return math.ceil(math.log((1.0 - level) / 2.0) / math.log(1.0 - target))
-
-
-def stats_configs(n: int = DEFAULT_N, seed: int = 0, engine: str = "native") -> list[RunConfig]:
-    """Every run of the study: examples x variants x Ts x d x n initial states."""
-    out = []
-    for sc in EXAMPLES:
-        states = sample_initial_states(load_scenario(sc), n, seed)
-        for v, ts, d in product(STATS_VARIANTS, STATS_TS, STATS_DELAYS):
-            settings = variant_settings(v) | {"Ts": ts, "delay_samples": d}
-            if DEFAULT_SETTINGS.replace(**settings).redundant:
-                continue
-            for i, ic in enumerate(states):
-                out.append(
-                    RunConfig.of(sc, **settings, initial_state=ic, ic_index=i, engine=engine)
-                )
-    return out
 
 
 def unsafe(row: Row) -> bool:

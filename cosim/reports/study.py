@@ -34,8 +34,6 @@ import numpy as np
 from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.metrics import diverged
 from cosim.reports.study_rows import (
-    STUDY_DELAYS,
-    STUDY_TS,
     Row,
     grid,
     groups,
@@ -45,12 +43,6 @@ from cosim.reports.study_rows import (
     variants,
 )
 from cosim.reports.study_text import render_data, render_sweep, scenario_order
-from fmu_controller.settings import (
-    acts_in_continuous_time,
-    variant_axes,
-    variant_settings,
-)
-from fmu_controller.vocabulary import MODES
 
 DPI = 100
 
@@ -375,63 +367,6 @@ def write_figures(out_dir, rows, references=None, order=None) -> list[Path]:
     return paths
 
 
-#: Example 2 with input limits (docs/theory.md, section 6): the QP over the same grid.
-LIMITS_SCENARIO = "example2_limits"
-#: One keep-out ellipse across the way (docs/theory.md, section 7): the paper's QP and the
-#: deadlock remedy (``qp+detour``) over the same grid.
-BLOCKED_SCENARIO = "blocked"
-
-
-def study_configs():
-    """The default study: the paper's three controllers over Ts x d, the robust QP
-    variants, the QP of Example 2 with input limits, the QP with and without the deadlock
-    remedy in the ``blocked`` scenario, and the continuous-time references (Ts = 0); most
-    expensive first."""
-    from cosim.experiments.sweep import RunConfig, SweepGrid
-
-    timing = {"Ts": STUDY_TS, "delay_samples": STUDY_DELAYS}
-    base = SweepGrid(settings=timing)
-    margin = SweepGrid(settings=variant_axes("qp+margin") | timing)
-    predict = SweepGrid(
-        settings=variant_axes("qp+predict", "qp+margin+predict")
-        | {"Ts": STUDY_TS, "delay_samples": STUDY_DELAYS[1:]}
-    )
-    limits = SweepGrid(scenarios=[LIMITS_SCENARIO], settings=variant_axes("qp") | timing)
-    blocked = SweepGrid(
-        scenarios=[BLOCKED_SCENARIO], settings=variant_axes("qp", "qp+detour") | timing
-    )
-    # the stuck QP is the slowest reference of all (the integrator creeps): first, and the
-    # remedy's reference in the next batch of runs
-    ref = {"Ts": 0.0}
-    refs = [RunConfig.of(BLOCKED_SCENARIO, **variant_settings("qp"), **ref)]
-    refs += [RunConfig.of(sc, controller=ctl, **ref) for sc in base.scenarios for ctl in MODES]
-    refs.append(RunConfig.of(LIMITS_SCENARIO, controller="qp", **ref))
-    refs.append(RunConfig.of(BLOCKED_SCENARIO, **variant_settings("qp+detour"), **ref))
-    grids = (base, margin, predict, limits, blocked)
-    configs = [c for g in grids for c in g.configs()]
-    return refs + sorted(configs, key=lambda c: c.setting_values["Ts"])
-
-
-def fmu_versions(fmus: dict[str, Path]) -> str:
-    """The build digests of the FMUs (part of every cache key)."""
-    parts = []
-    for name in sorted(fmus):
-        stamp = Path(f"{fmus[name]}.sha256")
-        parts.append(f"{name}={stamp.read_text().strip() if stamp.exists() else 'unknown'}")
-    return ";".join(parts)
-
-
-def prepare_runner(fmu_dir: str | os.PathLike | None = None):
-    """(run function bound to the built FMUs, their versions) for ``run_sweep``."""
-    from functools import partial
-
-    from cosim.experiments.sweep import run_one
-    from cosim.fmus import default_fmus
-
-    fmus = default_fmus(fmu_dir)
-    return partial(run_one, fmus={k: str(v) for k, v in fmus.items()}), fmu_versions(fmus)
-
-
 def reference_min_h(rows: Sequence[Row]) -> dict[str, dict[str, float]]:
     """min h of the continuous-time references (Ts = 0), by scenario and variant."""
     out: dict[str, dict[str, float]] = {}
@@ -484,40 +419,6 @@ def write_study_page(doc: str | os.PathLike) -> Path:
     with atomic_writer(doc) as f:
         f.write(render_data(data))
     return doc
-
-
-def sweep_configs(
-    scenarios: Sequence[str],
-    controllers: Sequence[str] = MODES,
-    Ts: Sequence[float] = STUDY_TS,
-    delays: Sequence[int] = STUDY_DELAYS,
-    variants: Sequence[str] = (),
-    engine: str = "fmpy",
-    stop_time: float | None = None,
-):
-    """The study of any scenarios: the controllers and the extra variants (e.g.
-    ``qp+margin``, ``qp+predict``: ``settings.variant_settings``) over Ts x d, and the
-    continuous-time reference (Ts = 0) of each controller once, and of each ``+detour``
-    variant (the remedy exists in continuous time; the margin and predictor do not).
-
-    Raises
-    ------
-    ValueError
-        On an unknown variant.
-    """
-    from cosim.experiments.sweep import SweepGrid
-
-    for v in variants:
-        variant_settings(v)  # refuses an unknown variant, naming the known suffixes
-    common = {"scenarios": list(scenarios), "engine": engine, "stop_time": stop_time}
-    timing = {"Ts": [0.0, *Ts], "delay_samples": delays}
-    grids = [SweepGrid(settings={"controller": list(controllers)} | timing, **common)]
-    for v in variants:
-        values = variant_settings(v)
-        sampled_only = not acts_in_continuous_time(values)
-        axes = variant_axes(v) | timing | ({"Ts": list(Ts)} if sampled_only else {})
-        grids.append(SweepGrid(settings=axes, **common))
-    return list(dict.fromkeys(c for g in grids for c in g.configs()))
 
 
 def report_data_path(out_dir: str | os.PathLike) -> Path:

@@ -13,13 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from cosim.experiments.plans import STUDY_DELAYS, STUDY_TS  # noqa: F401 (re-used by the pages)
 from fmu_controller.settings import cannot_act, variant_of
 from fmu_controller.vocabulary import VARIANTS
 
 Row = dict[str, Any]
-
-STUDY_TS = (5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
-STUDY_DELAYS = (0, 1, 2)
 
 
 def variant(row: Row) -> str:

@@ -1,0 +1,213 @@
+"""The one study pipeline: a plan (the runs), an executor (where they run), a data file.
+
+Every study command (sweep, study, the user and statistical studies, the goal benchmark,
+the coupling study, the demo) builds a :class:`Plan` and hands it to :func:`execute`:
+
+1. every run's scenario is resolved and validated, before any FMU is built;
+2. the FMUs are built or reused (``cosim.fmus``) and the runs execute on the executor
+   (:class:`Execution`: the default local process pool, any ``concurrent.futures``
+   executor such as a dask client's, cached per run and resumable,
+   ``cosim.experiments.sweep.run_sweep``);
+3. every row streams to ``OUT/<name>-rows.jsonl`` as it comes (cached ones too), so a
+   study of any size keeps what it computed on disk;
+4. the data file ``OUT/<name>.json`` is written: ``{"study", "info", "rows", "failed"}``,
+   the info holding the plan's own description, the counts, the wall time, the FMU
+   versions and the project's provenance.
+
+Reports (``cosim.reports``) render pages and figures from such data alone; they never
+build an FMU or run anything.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.engine.results import atomic_writer, write_json
+from cosim.experiments.sweep import BATCH_SIZE, RunConfig, run_sweep
+from fmu_controller.settings import variant_of
+
+Row = dict[str, Any]
+
+
+@dataclass
+class Plan:
+    """The runs of a study.
+
+    Attributes
+    ----------
+    name : str
+        Names the data files: ``OUT/<name>.json`` and ``OUT/<name>-rows.jsonl``.
+    configs : sequence of RunConfig
+    info : dict
+        What the study is (its grid, seed, command), stored with the rows.
+    batch_scale : int
+        Runs per worker task, as a multiple of the engine's ``BATCH_SIZE``.
+    keep : sequence of str or None
+        Row columns kept in memory and in the data file (None: every column; the
+        rows file always has all of them).
+    """
+
+    name: str
+    configs: Sequence[RunConfig]
+    info: dict[str, Any] = field(default_factory=dict)
+    batch_scale: int = 1
+    keep: Sequence[str] | None = None
+
+
+@dataclass
+class Execution:
+    """Where and how the runs of a plan execute.
+
+    Attributes
+    ----------
+    fmu_dir : path, optional
+        Where the project's FMUs are built if needed (default ``build/fmus``).
+    cache : path, optional
+        The run cache (default ``OUT/cache``).
+    jobs : int, optional
+        Workers of the default process pool (default: the machine's cores).
+    executor : concurrent.futures.Executor, optional
+        Instead of the default pool, e.g. ``dask.distributed.Client().get_executor()``.
+    batch_size : int, optional
+        Runs per worker task (default: the plan's engine's, times ``Plan.batch_scale``).
+    run_timeout : float, optional
+        Wall-clock budget of each run (s): a run over it fails, not cached.
+    progress : bool
+        A progress bar or progress lines on stderr.
+    run : callable, optional
+        The function executing one RunConfig (default ``run_one`` bound to the FMUs).
+    """
+
+    fmu_dir: str | os.PathLike | None = None
+    cache: str | os.PathLike | None = None
+    jobs: int | None = None
+    executor: Executor | None = None
+    batch_size: int | None = None
+    run_timeout: float | None = None
+    progress: bool = True
+    run: Callable[[RunConfig], Row] | None = None
+
+
+def validate(configs: Iterable[RunConfig]) -> None:
+    """Resolve every run's scenario (ValueError naming the run and the problem)."""
+    for cfg in configs:
+        try:
+            cfg.scenario_object()
+        except ValueError as exc:
+            raise ValueError(f"run of {cfg.scenario} {dict(cfg.settings)}: {exc}") from exc
+
+
+def fmu_versions(fmus: dict[str, Path]) -> str:
+    """The build digests of the FMUs (part of every cache key)."""
+    parts = []
+    for name in sorted(fmus):
+        stamp = Path(f"{fmus[name]}.sha256")
+        parts.append(f"{name}={stamp.read_text().strip() if stamp.exists() else 'unknown'}")
+    return ";".join(parts)
+
+
+def prepare_runner(fmu_dir: str | os.PathLike | None = None) -> tuple[Callable, str]:
+    """(``run_one`` bound to the built FMUs, their versions) for ``run_sweep``."""
+    from functools import partial
+
+    from cosim.experiments.sweep import run_one
+    from cosim.fmus import default_fmus
+
+    fmus = default_fmus(fmu_dir)
+    return partial(run_one, fmus={k: str(v) for k, v in fmus.items()}), fmu_versions(fmus)
+
+
+def data_path(out_dir: str | os.PathLike, name: str) -> Path:
+    """The data file of a plan called ``name``: ``OUT/<name>.json``."""
+    return Path(out_dir) / f"{name}.json"
+
+
+def rows_path(out_dir: str | os.PathLike, name: str) -> Path:
+    """The streamed rows of a plan called ``name``: ``OUT/<name>-rows.jsonl``."""
+    return Path(out_dir) / f"{name}-rows.jsonl"
+
+
+def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None) -> dict:
+    """Run a plan (cached, resumable) and write its data file; return the data.
+
+    Raises
+    ------
+    ValueError
+        If a run's scenario is invalid: before any FMU is built or run.
+    """
+    from cosim.experiments.run import provenance
+
+    how = how or Execution()
+    started = time.perf_counter()
+    configs = list(dict.fromkeys(plan.configs))
+    validate(configs)
+    versions = ""
+    run = how.run
+    if run is None:
+        run, versions = prepare_runner(how.fmu_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    engines = {c.engine for c in configs} or {"fmpy"}
+    batch = how.batch_size or plan.batch_scale * max(BATCH_SIZE[e] for e in engines)
+    kept: dict[int, Row] = {}
+    stream = rows_path(out, plan.name)
+    with atomic_writer(stream) as f:
+
+        def sink(i: int, row: Row) -> None:
+            f.write(json.dumps(row) + "\n")
+            kept[i] = row if plan.keep is None else {k: row.get(k) for k in plan.keep}
+
+        result = run_sweep(
+            configs,
+            how.cache if how.cache is not None else out / "cache",
+            executor=how.executor,
+            jobs=how.jobs,
+            progress=how.progress,
+            versions=versions,
+            run=run,
+            batch_size=batch,
+            sink=sink,
+            run_timeout=how.run_timeout,
+        )
+    rows = [kept[i] for i in sorted(kept)]
+    computed = len(rows) - result.cached
+    info = dict(plan.info) | {
+        "runs": len(configs),
+        "cached": result.cached,
+        "computed": computed,
+        "failed": len(result.failed),
+        "jobs": (how.jobs or os.cpu_count()) if computed else None,
+        "engine": "+".join(sorted(engines)),
+        "wall_time_s": time.perf_counter() - started,
+        "sweep_wall_time_s": result.wall_time_s,
+        "fmu_versions": versions,
+        "versions": provenance(),
+    }
+    data = {"study": plan.name, "info": info, "rows": rows, "failed": result.failed}
+    write_json(data_path(out, plan.name), data)
+    return data
+
+
+def read_data(out_dir: str | os.PathLike, name: str) -> dict:
+    """The data file a plan called ``name`` wrote into ``out_dir``."""
+    return json.loads(data_path(out_dir, name).read_text(encoding="utf-8"))
+
+
+def failure_lines(failed: Sequence[Row]) -> list[str]:
+    """One line per failed run naming it and its reason (every command prints them)."""
+    lines = []
+    for r in failed:
+        where = (
+            f"{r.get('scenario')} {variant_of(r)} Ts = {r.get('Ts')} d = {r.get('delay_samples')}"
+        )
+        if r.get("ic_index") is not None:
+            where += f" initial state {r['ic_index']}"
+        lines.append(f"failed: {where}: {r.get('error')}")
+    return lines
