@@ -126,7 +126,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def add_study(subparsers: argparse._SubParsersAction) -> None:
-    from cosim.reports.study_rows import STUDY_DELAYS, STUDY_TS
+    from cosim.experiments.study_defaults import STUDY_DELAYS, STUDY_TS
 
     p = subparsers.add_parser("study", help="the sample-rate study: sweep + docs page")
     p.add_argument(

@@ -18,6 +18,7 @@ from itertools import product
 from cosim.engine.timing import COUPLINGS
 from cosim.experiments.ic_region import sample_initial_states
 from cosim.experiments.scenarios import load_scenario
+from cosim.experiments.study_defaults import STUDY_DELAYS, STUDY_TS
 from cosim.experiments.sweep import RunConfig, SweepGrid
 from fmu_controller.settings import (
     DEFAULT_SETTINGS,
@@ -27,9 +28,6 @@ from fmu_controller.settings import (
 )
 from fmu_controller.vocabulary import EXAMPLES, MODES
 
-#: The sample-rate study's grid: sample periods (s) and delays (samples).
-STUDY_TS = (5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
-STUDY_DELAYS = (0, 1, 2)
 #: Defaults of the statistical study: initial states per grid point, its grid, variants.
 DEFAULT_N = 200
 STATS_TS = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)
