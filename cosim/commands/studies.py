@@ -326,24 +326,29 @@ def add_coupling_study(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    """Both examples, three controllers, sampled vs continuous: out/report.md."""
-    from cosim.reports.demo import run_demo
+    """Both examples, three controllers, sampled vs continuous, the deadlock remedy: the
+    demo plan's runs (recorded into OUT/runs), then OUT/report.md from them."""
+    from cosim.experiments.pipeline import Execution, Plan, execute
+    from cosim.experiments.plans import demo_configs
+    from cosim.reports.demo import write_demo
 
+    out = Path(args.out)
+    info = {"periods": list(args.Ts), "stop_time": args.stop_time}
+    plan = Plan("demo", demo_configs(args.Ts, args.stop_time), info, record=True)
+    how = Execution(fmu_dir=args.fmu_dir, jobs=args.jobs, progress=not args.quiet)
     try:
-        run_demo(
-            args.out,
-            periods=args.Ts,
-            fmu_dir=args.fmu_dir,
-            jobs=args.jobs,
-            stop_time=args.stop_time,
-        )
+        data = execute(plan, out, how)
+        print(f"FMUs: {', '.join(data['info']['fmus'].values())}")
+        print(summary_line(data, out / "runs"))
+        write_demo(out)
     except Exception as exc:  # a message naming the problem, not a traceback
         return fail("demo", f"{type(exc).__name__}: {exc}", 1)
+    report_failures(data)
     return 0
 
 
 def add_demo(subparsers: argparse._SubParsersAction) -> None:
-    from cosim.reports.demo_defaults import DEMO_PERIODS
+    from cosim.experiments.demo_defaults import DEMO_PERIODS
 
     p = subparsers.add_parser("demo", help="the demo: out/report.md")
     p.add_argument("--out", default="out", help="output directory (default: out)")
@@ -351,4 +356,5 @@ def add_demo(subparsers: argparse._SubParsersAction) -> None:
     add_fmu_dir(p)
     p.add_argument("--jobs", type=int, help="processes for the references")
     p.add_argument("--stop-time", type=float, help="shorter runs (default: the scenarios')")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or progress lines")
     p.set_defaults(func=_cmd_demo)

@@ -30,10 +30,13 @@ from pathlib import Path
 from typing import Any
 
 from cosim.engine.results import atomic_writer, write_json
-from cosim.experiments.sweep import BATCH_SIZE, RunConfig, run_sweep
+from cosim.experiments.records import run_name
+from cosim.experiments.sweep import BATCH_SIZE, RunConfig, flat_config, run_sweep
 from fmu_controller.settings import variant_of
 
 Row = dict[str, Any]
+#: Where a recording plan's runs write their trajectories: ``OUT/runs``.
+RECORDS = "runs"
 
 
 @dataclass
@@ -52,6 +55,9 @@ class Plan:
     keep : sequence of str or None
         Row columns kept in memory and in the data file (None: every column; the
         rows file always has all of them).
+    record : bool
+        Each run also records its trajectory into ``OUT/runs`` (``records.run_name``),
+        for pages that draw trajectories; a run whose record is missing is run again.
     """
 
     name: str
@@ -59,6 +65,7 @@ class Plan:
     info: dict[str, Any] = field(default_factory=dict)
     batch_scale: int = 1
     keep: Sequence[str] | None = None
+    record: bool = False
 
 
 @dataclass
@@ -113,15 +120,25 @@ def fmu_versions(fmus: dict[str, Path]) -> str:
     return ";".join(parts)
 
 
-def prepare_runner(fmu_dir: str | os.PathLike | None = None) -> tuple[Callable, str]:
-    """(``run_one`` bound to the built FMUs, their versions) for ``run_sweep``."""
+def bound_runner(
+    fmus: dict[str, Path], record_dir: str | os.PathLike | None = None
+) -> Callable[[RunConfig], Row]:
+    """``run_one`` bound to the FMU files (picklable, for worker processes);
+    ``record_dir``: the runs record their trajectories there."""
     from functools import partial
 
     from cosim.experiments.sweep import run_one
+
+    record = {} if record_dir is None else {"record_dir": str(record_dir)}
+    return partial(run_one, fmus={k: str(v) for k, v in fmus.items()}, **record)
+
+
+def prepare_runner(fmu_dir: str | os.PathLike | None = None) -> tuple[Callable, str]:
+    """(``run_one`` bound to the built FMUs, their versions) for ``run_sweep``."""
     from cosim.fmus import default_fmus
 
     fmus = default_fmus(fmu_dir)
-    return partial(run_one, fmus={k: str(v) for k, v in fmus.items()}), fmu_versions(fmus)
+    return bound_runner(fmus), fmu_versions(fmus)
 
 
 def data_path(out_dir: str | os.PathLike, name: str) -> Path:
@@ -148,14 +165,24 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
     started = time.perf_counter()
     configs = list(dict.fromkeys(plan.configs))
     validate(configs)
-    versions = ""
-    run = how.run
-    if run is None:
-        run, versions = prepare_runner(how.fmu_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    records = out / RECORDS if plan.record else None
+    versions, fmus = "", {}
+    run = how.run
+    if run is None:
+        from cosim.fmus import default_fmus
+
+        fmus = default_fmus(how.fmu_dir)
+        run, versions = bound_runner(fmus, records), fmu_versions(fmus)
     engines = {c.engine for c in configs} or {"fmpy"}
     batch = how.batch_size or plan.batch_scale * max(BATCH_SIZE[e] for e in engines)
+    cache = Path(how.cache if how.cache is not None else out / "cache")
+    if records is not None:  # one cache file per run, dropped where its record is missing
+        batch = 1
+        for cfg in configs:
+            if not (records / run_name(flat_config(cfg))).is_dir():
+                (cache / f"{cfg.key(versions)}.json").unlink(missing_ok=True)
     kept: dict[int, Row] = {}
     stream = rows_path(out, plan.name)
     with atomic_writer(stream) as f:
@@ -166,7 +193,7 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
 
         result = run_sweep(
             configs,
-            how.cache if how.cache is not None else out / "cache",
+            cache,
             executor=how.executor,
             jobs=how.jobs,
             progress=how.progress,
@@ -185,8 +212,9 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
         "failed": len(result.failed),
         "jobs": (how.jobs or os.cpu_count()) if computed else None,
         "engine": "+".join(sorted(engines)),
-        "wall_time_s": time.perf_counter() - started,
+        "total_time_s": time.perf_counter() - started,
         "sweep_wall_time_s": result.wall_time_s,
+        "fmus": {k: str(v) for k, v in fmus.items()},
         "fmu_versions": versions,
         "versions": provenance(),
     }

@@ -5,7 +5,8 @@
   the continuous-time references;
 - the study of any scenarios (``sweep_configs``): given controllers and variants over Ts x d;
 - the statistical study (``stats_configs``): random initial states per grid point;
-- the coupling study (``coupling_configs``): Gauss-Seidel against Jacobi.
+- the coupling study (``coupling_configs``): Gauss-Seidel against Jacobi;
+- the demo (``demo_configs``): references and co-simulations whose trajectories it draws.
 
 The goal benchmark's plan is ``cosim.experiments.goal_benchmark.benchmark_configs``.
 """
@@ -16,6 +17,12 @@ from collections.abc import Sequence
 from itertools import product
 
 from cosim.engine.timing import COUPLINGS
+from cosim.experiments.demo_defaults import (
+    DEMO_PERIODS,
+    DEMO_STEP,
+    REMEDY_SCENARIO,
+    REMEDY_VARIANTS,
+)
 from cosim.experiments.ic_region import sample_initial_states
 from cosim.experiments.scenarios import load_scenario
 from cosim.experiments.study_defaults import STUDY_DELAYS, STUDY_TS
@@ -127,3 +134,26 @@ def coupling_configs() -> list[RunConfig]:
         for name, Ts, K in product(EXAMPLES, SAMPLE_PERIODS, STEPS_PER_SAMPLE)
         for coupling in COUPLINGS
     ]
+
+
+def demo_configs(
+    periods: Sequence[float] = DEMO_PERIODS, stop_time: float | None = None
+) -> list[RunConfig]:
+    """The demo: the continuous-time reference and the co-simulations at ``periods`` (plant
+    step DEMO_STEP, no delay, no latency) of both examples with the three controllers, and
+    of ``blocked`` with the QP and the deadlock remedy; the slowest reference (the stuck
+    QP of ``blocked``) first."""
+    remedy = [variant_settings(v) for v in REMEDY_VARIANTS]
+    pairs = [(e, {"controller": c}) for e in EXAMPLES for c in MODES]
+    pairs += [(REMEDY_SCENARIO, v) for v in remedy]
+    common = {} if stop_time is None else {"stop_time": stop_time}
+    refs = [RunConfig.of(REMEDY_SCENARIO, **v, Ts=0.0, **common) for v in remedy]
+    refs += [RunConfig.of(e, **v, Ts=0.0, **common) for e, v in pairs[: -len(remedy)]]
+    sampled = [
+        RunConfig.of(
+            e, **v, Ts=Ts, delay_samples=0, plant_steps=max(1, round(Ts / DEMO_STEP)), **common
+        )
+        for e, v in pairs
+        for Ts in periods
+    ]
+    return refs + sampled

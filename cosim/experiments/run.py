@@ -39,7 +39,6 @@ from cosim.engine.master import (
     cosimulate,
 )
 from cosim.engine.results import CosimResult
-from cosim.experiments.drop_in import ComponentSlave
 from cosim.experiments.metrics import SUMMARY_KEYS, summarize
 from cosim.experiments.scenarios import Scenario
 from cosim.fmus import default_fmus
@@ -187,6 +186,8 @@ def run_scenario(
         fmus["controller"] = Path(controller_fmu)
     if plant_fmu is not None:
         fmus["plant"] = Path(plant_fmu)
+    if python_controller:  # the Python controller (fmu_controller.component) only when asked
+        from cosim.experiments.drop_in import ComponentSlave
     controller: Slave | Path = ComponentSlave() if python_controller else fmus["controller"]
     try:
         cosim = cosimulate(

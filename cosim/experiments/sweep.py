@@ -250,12 +250,16 @@ def random_initial_states(scenario: str, n: int, seed: int) -> list[tuple[float,
 
 
 # -- one run ------------------------------------------------------------------------------
-def run_one(config: RunConfig, fmus: dict[str, str] | None = None) -> dict[str, Any]:
+def run_one(
+    config: RunConfig, fmus: dict[str, str] | None = None, record_dir: str | None = None
+) -> dict[str, Any]:
     """Co-simulate one configuration with the FMUs; its row (configuration + metrics).
 
     ``fmus``: ``{"controller": path, "plant": path}`` (default: the project's, built
-    if needed). Raises on a run that could not start; an FMU error mid-run gives a row
-    with ``complete`` False and the error.
+    if needed). ``record_dir``: also write the run's trajectory into
+    ``record_dir/<records.run_name(row)>`` (``cosim.experiments.records``). Raises on a
+    run that could not start; an FMU error mid-run gives a row with ``complete`` False
+    and the error.
     """
     from cosim.experiments.native_run import run_scenario_native
     from cosim.experiments.run import run_scenario
@@ -279,6 +283,12 @@ def run_one(config: RunConfig, fmus: dict[str, str] | None = None) -> dict[str, 
             complete=True,
             error=None,
         )
+        if record_dir is not None:
+            from cosim.experiments.records import record_reference, run_name
+
+            config_doc = {"config": {"scenario_document": sc.as_document()}}
+            summary |= {"complete": True, "wall_time_s": ref.solver.get("wall_time")}
+            record_reference(Path(record_dir) / run_name(row), ref, summary | config_doc)
         return row
     fmus = fmus or {}
     simulate = run_scenario_native if config.engine == "native" else run_scenario
@@ -298,6 +308,10 @@ def run_one(config: RunConfig, fmus: dict[str, str] | None = None) -> dict[str, 
     row.update(
         steps=s["steps"], wall_time_s=s["wall_time_s"], complete=s["complete"], error=s["error"]
     )
+    if record_dir is not None:
+        from cosim.experiments.records import record_cosim, run_name
+
+        record_cosim(Path(record_dir) / run_name(row), run)
     return row
 
 

@@ -20,7 +20,6 @@ and writes into the output directory::
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,29 +27,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cosim.engine.results import atomic_writer, write_json
+from cosim.experiments.demo_defaults import DEMO_STEP, REMEDY_SCENARIO, REMEDY_VARIANTS
 from cosim.experiments.metrics import RHO_CONVERGED, STUCK_WINDOW, THETA_PARKED
-from cosim.experiments.scenarios import Scenario, load_scenario
-from cosim.experiments.sweep import close_pool, ignore_interrupt
-from cosim.reports.demo_defaults import DEMO_PERIODS
-from fmu_controller.settings import variant_assignment, variant_settings
+from cosim.experiments.records import Record, load_record, run_name
+from fmu_controller.settings import variant_assignment, variant_of
 from fmu_controller.vocabulary import EXAMPLES
 from fmu_controller.vocabulary import MODES as CONTROLLERS
 
 # matplotlib (~0.6 s), fmpy (the runs, the FMUs) and multiprocessing are imported where
 # they are used.
 if TYPE_CHECKING:
-    from concurrent.futures import Future
-
     from matplotlib.figure import Figure
 
-    from cosim.experiments.run import RunResult
 
-#: Plant communication step of the demo runs (s): every Ts is a multiple of it.
-DEMO_STEP = 0.001
-#: The deadlock remedy (docs/theory.md, section 7): its scenario and the two variants
-#: compared there (``fmu_controller.settings.variant_settings``).
-REMEDY_SCENARIO = "blocked"
-REMEDY_VARIANTS = ("qp", "qp+detour")
 TABLE_KEYS = (
     "min_h",
     "t_violation",
@@ -60,19 +49,6 @@ TABLE_KEYS = (
     "max_abs_u1",
     "max_abs_u2",
 )
-
-
-def _reference_summary(scenario: Scenario) -> tuple[dict[str, Any], Any]:
-    """Worker: the reference run of one scenario (summary, and the arrays for figures)."""
-    from cosim.experiments.reference import SimulationError, simulate_reference
-    from cosim.reports.plots import Trace
-
-    try:
-        ref = simulate_reference(scenario)
-    except SimulationError as exc:
-        return {"error": str(exc), "complete": False}, None
-    summary = ref.summary() | {"complete": True, "wall_time_s": ref.solver.get("wall_time")}
-    return summary, Trace.of(ref, "continuous")
 
 
 def _waypoints(detour: Any, target_x: Any, target_y: Any) -> list[list[float]]:
@@ -86,22 +62,7 @@ def _waypoints(detour: Any, target_x: Any, target_y: Any) -> list[list[float]]:
     return points
 
 
-def _remedy_reference(scenario: Scenario) -> tuple[dict[str, Any], Any, list[list[float]]]:
-    """Worker: the reference run of a ``blocked`` variant (summary, arrays, waypoints)."""
-    from cosim.experiments.reference import SimulationError, simulate_reference
-    from cosim.reports.plots import Trace
-
-    try:
-        ref = simulate_reference(scenario)
-    except SimulationError as exc:
-        return {"error": str(exc), "complete": False}, None, []
-    summary = ref.summary() | {"complete": True, "wall_time_s": ref.solver.get("wall_time")}
-    d = ref.diagnostics
-    points = _waypoints(d["detour"], d["target_x"], d["target_y"]) if "detour" in d else []
-    return summary, Trace.of(ref, "continuous"), points
-
-
-def cosim_waypoints(run: RunResult) -> list[list[float]]:
+def cosim_waypoints(run: Record) -> list[list[float]]:
     """The waypoints of a co-simulation (the controller outputs ``detour``, ``target_*``)."""
     names = [f"controller.{k}" for k in ("detour", "target_x", "target_y")]
     if not all(n in run.cosim.names for n in names):
@@ -109,134 +70,74 @@ def cosim_waypoints(run: RunResult) -> list[list[float]]:
     return _waypoints(*(run.cosim[n] for n in names))
 
 
-def base_scenario(name: str, controller: str, stop_time: float | None = None) -> Scenario:
-    """A shipped scenario with another controller (and stop time)."""
-    base = load_scenario(name).replace(controller=controller)
-    return base if stop_time is None else base.replace(stop_time=stop_time)
+def _reference(record_dir: Path, row: dict[str, Any], failed: dict[str, str]) -> tuple:
+    """(summary, trace, waypoints) of a recorded reference, or of its failure."""
+    from cosim.reports.plots import Trace
+
+    name = run_name(row)
+    if name in failed:
+        return {"error": failed[name], "complete": False}, None, []
+    rec = load_record(record_dir / name)
+    d = rec.diagnostics
+    points = _waypoints(d["detour"], d["target_x"], d["target_y"]) if "detour" in d else []
+    return rec.summary, Trace.of(rec, "continuous"), points
 
 
-def remedy_scenario(variant: str, stop_time: float | None = None) -> Scenario:
-    """``blocked`` with the settings of a variant (``REMEDY_VARIANTS``)."""
-    return base_scenario(REMEDY_SCENARIO, "qp", stop_time).replace(**variant_settings(variant))
+def write_demo(out_dir: str | os.PathLike = "out", log: Any = print) -> Path:
+    """``report.md``, ``summary.json`` and the figures of an executed demo plan
+    (``cosim.experiments.plans.demo_configs``), from its data ``OUT/demo.json`` and the
+    recorded runs ``OUT/runs`` alone; returns the report.
 
-
-def sampled(base: Scenario, Ts: float) -> Scenario:
-    """A demo co-simulation of ``base``: sample period Ts, plant step DEMO_STEP, no delay,
-    no latency."""
-    return base.replace(
-        Ts=Ts,
-        plant_steps_per_sample=max(1, round(Ts / DEMO_STEP)),
-        delay_samples=0,
-        latency_steps=0,
-    )
-
-
-def demo_scenario(
-    name: str, controller: str, Ts: float, stop_time: float | None = None
-) -> Scenario:
-    """The scenario of one demo run: plant step DEMO_STEP, no delay, no latency."""
-    return sampled(base_scenario(name, controller, stop_time), Ts)
-
-
-def run_demo(
-    out_dir: str | os.PathLike = "out",
-    periods: Sequence[float] = DEMO_PERIODS,
-    fmu_dir: str | os.PathLike | None = None,
-    jobs: int | None = None,
-    stop_time: float | None = None,
-    log: Any = print,
-) -> Path:
-    """Run the demo and write ``report.md``; returns its path.
-
-    Parameters
-    ----------
-    out_dir : path
-    periods : sequence of float
-        Sample periods Ts (s) of the co-simulations; multiples of ``DEMO_STEP``.
-    fmu_dir : path, optional
-        Where the FMUs are built (default ``build/fmus``).
-    jobs : int, optional
-        Worker processes for the references (default: the cores, at most 6).
-    stop_time : float, optional
-        Shorter runs than the scenarios' (a quick look; the report says so).
-    log : callable
-        Progress messages.
+    Raises
+    ------
+    FileNotFoundError
+        If the plan was not executed into ``out_dir``.
     """
-    from concurrent.futures import ProcessPoolExecutor
+    from cosim.experiments.pipeline import RECORDS, read_data
+    from cosim.reports.run_files import save_figures_atomically
 
-    from cosim.experiments.run import run_scenario
-    from cosim.fmus import default_fmus
-    from cosim.reports.run_files import save_figures_atomically, write_run
-
-    start = time.perf_counter()
     out = Path(out_dir)
-    fmus = default_fmus(fmu_dir)
-    log(f"FMUs: {', '.join(str(p) for p in fmus.values())}")
+    data = read_data(out, "demo")
+    records = out / RECORDS
+    failed = {run_name(r): str(r["error"]) for r in data["failed"]}
+    rows = data["rows"] + data["failed"]
+    periods = data["info"]["periods"]
+
+    def select(scenario: str, variant: str, continuous: bool) -> list[dict[str, Any]]:
+        return [
+            r
+            for r in rows
+            if r["scenario"] == scenario
+            and variant_of(r) == variant
+            and (r["Ts"] == 0.0) == continuous
+        ]
+
+    def cosims(scenario: str, variant: str) -> list[Record]:
+        picked = sorted(select(scenario, variant, False), key=lambda r: r["Ts"])
+        return [load_record(records / run_name(r)) for r in picked if run_name(r) not in failed]
+
     pairs = [(e, c) for e in EXAMPLES for c in CONTROLLERS]
-    workers = jobs or min(len(pairs) + len(REMEDY_VARIANTS), os.cpu_count() or 1)
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=ignore_interrupt)
-    interrupted = False
-    try:
-        # the stuck QP of ``blocked`` is the slowest reference: submitted first
-        remedy_futures = {
-            v: pool.submit(_remedy_reference, remedy_scenario(v, stop_time))
+    references = {(e, c): _reference(records, select(e, c, True)[0], failed)[:2] for e, c in pairs}
+    runs = {(e, c): cosims(e, c) for e, c in pairs}
+    figures: dict[tuple[str, str], dict[str, Path]] = {}
+    for e, c in pairs:
+        _, trace = references[(e, c)]
+        figures[(e, c)] = save_figures_atomically(
+            ([trace] if trace is not None else []) + runs[(e, c)],
+            runs[(e, c)][0].scenario,
+            out / "figures",
+            prefix=f"{e}_{c}_",
+            title=f"{e}, {c}: continuous vs sampled",
+        )
+    remedy = Remedy(
+        {
+            v: _reference(records, select(REMEDY_SCENARIO, v, True)[0], failed)
             for v in REMEDY_VARIANTS
-        }
-        futures: dict[tuple[str, str], Future] = {
-            (e, c): pool.submit(_reference_summary, base_scenario(e, c, stop_time))
-            for e, c in pairs
-        }
-        runs: dict[tuple[str, str], list[RunResult]] = {}
-        for e, c in pairs:
-            runs[(e, c)] = []
-            for Ts in periods:
-                scenario = demo_scenario(e, c, Ts, stop_time)
-                run = run_scenario(
-                    scenario, controller_fmu=fmus["controller"], plant_fmu=fmus["plant"]
-                )
-                write_run(out / "runs" / e / c / f"Ts_{Ts * 1e3:g}ms", run, figures=False)
-                runs[(e, c)].append(run)
-                log(f"co-simulation {e} {run.label}: {run.summary['wall_time_s']:.2f} s")
-        remedy_runs: dict[str, list[RunResult]] = {}
-        for v in REMEDY_VARIANTS:
-            remedy_runs[v] = []
-            for Ts in periods:
-                run = run_scenario(
-                    sampled(remedy_scenario(v, stop_time), Ts),
-                    controller_fmu=fmus["controller"],
-                    plant_fmu=fmus["plant"],
-                )
-                write_run(
-                    out / "runs" / REMEDY_SCENARIO / v / f"Ts_{Ts * 1e3:g}ms", run, figures=False
-                )
-                remedy_runs[v].append(run)
-                log(
-                    f"co-simulation {REMEDY_SCENARIO} {v}, Ts = {Ts * 1e3:g} ms: "
-                    f"{run.summary['wall_time_s']:.2f} s"
-                )
-        references = {key: f.result() for key, f in futures.items()}
-        # the examples' figures while the slow reference of ``blocked`` may still run
-        figures: dict[tuple[str, str], dict[str, Path]] = {}
-        for e, c in pairs:
-            ref_summary, trace = references[(e, c)]
-            traces = ([trace] if trace is not None else []) + runs[(e, c)]
-            figures[(e, c)] = save_figures_atomically(
-                traces,
-                runs[(e, c)][0].scenario,
-                out / "figures",
-                prefix=f"{e}_{c}_",
-                title=f"{e}, {c}: continuous vs sampled",
-            )
-        remedy_refs = {v: f.result() for v, f in remedy_futures.items()}
-    except BaseException:  # Ctrl-C above all: do not wait for the reference runs
-        interrupted = True
-        raise
-    finally:
-        close_pool(pool, interrupted)
-    log(f"references done after {time.perf_counter() - start:.1f} s")
-    remedy = Remedy(remedy_refs, remedy_runs)
+        },
+        {v: cosims(REMEDY_SCENARIO, v) for v in REMEDY_VARIANTS},
+    )
     remedy.figures = remedy_figures(remedy, out / "figures")
-    wall = time.perf_counter() - start
+    wall = data["info"]["total_time_s"]
     summaries = {
         f"{e}/{c}": {
             "reference": references[(e, c)][0],
@@ -249,10 +150,11 @@ def run_demo(
         {"wall_time_s": wall, "runs": summaries, "remedy": remedy.summaries()},
     )
     path = out / "report.md"
+    fmus = data["info"].get("fmus") or {}
     text = render_report(references, runs, figures, out, periods, wall, fmus, remedy=remedy)
     with atomic_writer(path) as f:
         f.write(text)
-    log(f"demo finished in {time.perf_counter() - start:.1f} s -> {path}")
+    log(f"demo report -> {path}")
     return path
 
 
@@ -264,7 +166,7 @@ class Remedy:
     def __init__(
         self,
         references: dict[str, tuple[dict[str, Any], Any, list[list[float]]]],
-        runs: dict[str, list[RunResult]],
+        runs: dict[str, list[Record]],
     ) -> None:
         self.references = references
         self.runs = runs
@@ -410,7 +312,7 @@ def _row(example: str, controller: str, run: str, s: dict[str, Any]) -> str:
 
 def summary_table(
     references: dict[tuple[str, str], tuple[dict[str, Any], Any]],
-    runs: dict[tuple[str, str], list[RunResult]],
+    runs: dict[tuple[str, str], list[Record]],
 ) -> str:
     """The markdown table of every summary."""
     lines = [
@@ -427,7 +329,7 @@ def summary_table(
 
 def observations(
     references: dict[tuple[str, str], tuple[dict[str, Any], Any]],
-    runs: dict[tuple[str, str], list[RunResult]],
+    runs: dict[tuple[str, str], list[Record]],
 ) -> list[str]:
     """Sentences computed from the summaries (so they stay true when the numbers move)."""
     notes = []
@@ -526,7 +428,7 @@ def _figure_block(example: str, controller: str, paths: dict[str, Path], base: P
 
 def render_report(
     references: dict[tuple[str, str], tuple[dict[str, Any], Any]],
-    runs: dict[tuple[str, str], list[RunResult]],
+    runs: dict[tuple[str, str], list[Record]],
     figures: dict[tuple[str, str], dict[str, Path]],
     out: Path,
     periods: Sequence[float],
