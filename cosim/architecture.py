@@ -133,9 +133,10 @@ LAYERS: tuple[Layer, ...] = (
     ),
     Layer(
         "cli",
-        ("cosim.cli", "cosim.commands", "cosim.architecture", "cosim.spelling"),
+        ("cosim.cli", "cosim.commands", "cosim.architecture", "cosim.spelling", "cosim.api"),
         ("cosim", "cosim.__main__"),
-        "the `cosim` command, its subcommands, this layer table and where settings are spelled",
+        "the `cosim` command, its subcommands, the public Python API, this layer table and "
+        "where settings are spelled",
         ("reports", "experiments", "engine", "registry", "models", "fmi_runtime", "math"),
     ),
 )
