@@ -9,7 +9,7 @@ test suite needs (``import cosim``).
 - :func:`read_results` reads what a sweep or study wrote.
 
 Every function takes the controller settings by name (``fmu_controller.settings``:
-``controller``, ``Ts``, ``delay_samples``, ``margin_mode``, ``predict_delay`` ...).
+``controller``, ``Ts``, ``delay_samples`` and the options of the study variants).
 docs/usage.md shows them at work; ``examples/test_my_scenario.py`` is a test file to
 copy into a project of one's own.
 """

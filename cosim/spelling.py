@@ -1,4 +1,5 @@
-"""Where the controller settings are spelled: the files that name each one.
+"""Where the controller settings are spelled (the files that name each one), and the
+study entry points.
 
 A setting (``fmu_controller.settings``) is defined once; everything else is derived from
 the record. This module finds the hand-written source files (``.py``, ``.c``, ``.h``
@@ -63,6 +64,15 @@ def spellings(root: Path | str = ROOT) -> dict[str, list[str]]:
 def at_home(file: str) -> bool:
     """True if ``file`` is one of :data:`HOMES` (or inside a home folder)."""
     return any(file == h or (h.endswith("/") and file.startswith(h)) for h in HOMES)
+
+
+def entry_points() -> list[str]:
+    """The lines of ``cosim architecture`` on the studies: each command, its plan and the
+    function making its runs (``cosim.experiments.plans.ENTRY_POINTS``)."""
+    from cosim.experiments.plans import ENTRY_POINTS
+
+    lines = ["study entry points (each through cosim.experiments.pipeline.execute):"]
+    return lines + [f"  {cmd}: plan {name!r} from {where}" for cmd, name, where in ENTRY_POINTS]
 
 
 def report(root: Path | str = ROOT, shown: int = 8) -> list[str]:

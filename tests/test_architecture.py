@@ -297,3 +297,35 @@ def test_spellings_find_a_name_outside_its_homes(tmp_path: Path) -> None:
     assert found["margin_mode"] == ["fmu_controller/settings.py", "cosim/report.py"]
     assert found["deadlock_mode"] == []
     assert any("outside its homes: cosim/report.py" in line for line in spelling.report(tmp_path))
+
+
+def test_study_entry_points_name_existing_functions() -> None:
+    import importlib
+
+    from cosim import spelling
+    from cosim.experiments.plans import ENTRY_POINTS
+
+    for _, _, where in ENTRY_POINTS:
+        module, _, attr = (
+            where.partition(".SweepGrid.")
+            if ".SweepGrid." in where
+            else (where.rpartition(".")[0], ".", where.rpartition(".")[2])
+        )
+        target = importlib.import_module(module)
+        target = target.SweepGrid if ".SweepGrid." in where else target
+        assert callable(getattr(target, attr)), where
+    assert len(spelling.entry_points()) == len(ENTRY_POINTS) + 1
+
+
+def test_readme_layout_lists_every_top_level_folder() -> None:
+    """Every tracked top-level folder has a row in the README's layout table."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    files = subprocess.run(
+        ["git", "ls-files"], cwd=root, capture_output=True, text=True, check=True
+    ).stdout.split()
+    folders = {f.split("/")[0] for f in files if "/" in f and not f.startswith(".")}
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    missing = [d for d in sorted(folders) if f"| `{d}/` |" not in readme]
+    assert missing == [], missing

@@ -112,6 +112,7 @@ def _cmd_architecture(args: argparse.Namespace) -> int:
     print(architecture.table(), end="\n\n")
     print("\n".join(architecture.report(graph)))
     print("\n".join(spelling.report(root)))
+    print("\n".join(spelling.entry_points()))
     if args.graph:
         print(f"wrote {architecture.draw(graph, args.graph)}")
     return 1 if args.check and not architecture.clean(graph) else 0

@@ -157,3 +157,21 @@ def demo_configs(
         for Ts in periods
     ]
     return refs + sampled
+
+
+#: Every study entry point: (the command, the pipeline plan's name, the function that
+#: makes its runs). They all execute through ``cosim.experiments.pipeline.execute``;
+#: ``cosim architecture`` prints them.
+ENTRY_POINTS = (
+    ("cosim sweep, cosim.sweep", "sweep", "cosim.experiments.sweep.SweepGrid.configs"),
+    ("cosim study", "study", "cosim.experiments.plans.study_configs"),
+    ("cosim study --scenario, cosim.study", "sweep", "cosim.experiments.plans.sweep_configs"),
+    ("cosim study --random-ics", "statistics", "cosim.experiments.plans.stats_configs"),
+    (
+        "cosim benchmark-goal",
+        "goal_runs",
+        "cosim.experiments.goal_benchmark.benchmark_configs",
+    ),
+    ("cosim coupling-study", "coupling", "cosim.experiments.plans.coupling_configs"),
+    ("cosim demo", "demo", "cosim.experiments.plans.demo_configs"),
+)
