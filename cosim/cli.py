@@ -7,6 +7,7 @@ import argparse
 import sys
 
 from cosim.commands.build import add_architecture, add_build, add_codegen, add_validate
+from cosim.commands.certify import add_certify
 from cosim.commands.export import add_export
 from cosim.commands.goal import add_benchmark_goal
 from cosim.commands.simulate import add_animate, add_reference, add_run, add_scenario
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_scenario(parser.subparsers)
     add_animate(parser.subparsers)
     add_benchmark_goal(parser.subparsers)
+    add_certify(parser.subparsers)
     return parser
 
 
