@@ -7,7 +7,7 @@ FMI runtime below knows none of its clients (docs/architecture.md).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from functools import partial
 from pathlib import Path
 
@@ -50,11 +50,15 @@ __all__ = [
 
 
 def build_all(
-    out_dir: str | os.PathLike | None = None, force: bool = False, verbose: bool = False
+    out_dir: str | os.PathLike | None = None,
+    force: bool = False,
+    verbose: bool = False,
+    platforms: Sequence[str] = (),
 ) -> dict[str, Path]:
     """Build (or reuse up-to-date) every FMU of ``MODELS`` into ``out_dir`` and of
-    ``FMI3_MODELS`` into ``out_dir/fmi3``; ``verbose`` shows CMake's output
-    (``fmi_runtime.build.build_fmu``).
+    ``FMI3_MODELS`` into ``out_dir/fmi3``; ``verbose`` shows CMake's output, ``platforms``
+    (``fmi_runtime.cross.PLATFORMS``) adds cross-compiled binaries for Windows, macOS and
+    aarch64 Linux (``fmi_runtime.build.build_fmu``).
 
     Returns
     -------
@@ -62,9 +66,10 @@ def build_all(
         ``{model identifier: path of the .fmu}``, the FMI 3 builds as ``fmi3/<identifier>``.
     """
     out = Path(out_dir) if out_dir is not None else DEFAULT_OUT_DIR
-    built = {name: build_fmu(spec(), out, force, verbose) for name, (spec, _) in MODELS.items()}
+    build = partial(build_fmu, force=force, verbose=verbose, platforms=platforms)
+    built = {name: build(spec(), out) for name, (spec, _) in MODELS.items()}
     for name, (spec, _) in FMI3_MODELS.items():
-        built[f"{FMI3_DIR}/{name}"] = build_fmu(spec(), out / FMI3_DIR, force, verbose)
+        built[f"{FMI3_DIR}/{name}"] = build(spec(), out / FMI3_DIR)
     return built
 
 
@@ -73,9 +78,11 @@ def build_controller_copy(
     suffix: str,
     out_dir: str | os.PathLike | None = None,
     stop_time: float | None = None,
+    platforms: Sequence[str] = (),
 ) -> Path:
     """Build ``<out_dir>/SafetyController_<suffix>.fmu``, the controller whose parameters
-    start at ``starts`` (by variable name; ``fmu_controller.fmu.controller_spec_with_starts``).
+    start at ``starts`` (by variable name; ``fmu_controller.fmu.controller_spec_with_starts``),
+    with the cross-compiled binaries of ``platforms`` (as :func:`build_all`).
 
     Raises
     ------
@@ -83,7 +90,8 @@ def build_controller_copy(
         For a name that is no parameter of the controller, or a value out of range.
     """
     spec = controller_fmu.controller_spec_with_starts(starts, suffix, stop_time)
-    return build_fmu(spec, Path(out_dir) if out_dir is not None else DEFAULT_OUT_DIR)
+    out = Path(out_dir) if out_dir is not None else DEFAULT_OUT_DIR
+    return build_fmu(spec, out, platforms=platforms)
 
 
 def default_fmus(fmu_dir: str | os.PathLike | None = None) -> dict[str, Path]:

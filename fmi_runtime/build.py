@@ -2,9 +2,11 @@
 
 A source FMU directory holds ``modelDescription.xml``, ``sources/`` (runtime,
 generated and model C files plus the FMI headers) and, after
-:func:`fmpy.build.build_platform_binary`, ``binaries/linux64/<id>.so``. The
-``.fmu`` is written atomically next to a ``.fmu.sha256`` file holding the digest
-of every input, so later calls reuse an up-to-date build.
+:func:`fmpy.build.build_platform_binary`, ``binaries/linux64/<id>.so``; with
+``platforms`` also the binaries :mod:`fmi_runtime.cross` compiles for Windows, macOS and
+aarch64 Linux from the same ``sources/``. The ``.fmu`` is written atomically next to a
+``.fmu.sha256`` file holding the digest of every input (and, with cross binaries, a
+``.fmu.platforms`` file naming them), so later calls reuse an up-to-date build.
 """
 
 from __future__ import annotations
@@ -17,13 +19,14 @@ import sys
 import tempfile
 import uuid
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 import fmpy
 from fmpy.build import build_platform_binary
 
+from fmi_runtime import cross
 from fmi_runtime.description import (
     RUNTIME_SOURCES,
     ModelSpec,
@@ -180,11 +183,29 @@ def _captured_output(verbose: bool) -> Iterator[None]:
                 os.close(copy)
 
 
+def _platforms_stamp(platforms: Sequence[str]) -> str:
+    """The text of ``<id>.fmu.platforms``: the cross builds' options digest, then the
+    platforms."""
+    return "\n".join([cross.options_digest(platforms), *platforms, ""])
+
+
+def _has_platforms(stamp: Path, platforms: Sequence[str]) -> bool:
+    """Whether the FMU of ``stamp`` holds binaries of ``platforms`` (no platform: always),
+    built with the current cross options (``cross.options_digest``)."""
+    if not platforms:
+        return True
+    if not stamp.exists():
+        return False
+    digest_line, *built = stamp.read_text().split()
+    return set(platforms) <= set(built) and digest_line == cross.options_digest(built)
+
+
 def build_fmu(
     spec: ModelSpec,
     out_dir: str | os.PathLike | None = None,
     force: bool = False,
     verbose: bool = False,
+    platforms: Sequence[str] = (),
 ) -> Path:
     """Build ``<out_dir>/<model_identifier>.fmu`` unless an up-to-date one exists.
 
@@ -199,6 +220,11 @@ def build_fmu(
     verbose
         Show CMake's output (else it is captured, and shown only in the error of a
         failed build).
+    platforms
+        Names of :data:`fmi_runtime.cross.PLATFORMS` (``win64``, ``darwin64``,
+        ``aarch64-linux``) whose binaries, cross-compiled with zig, the FMU holds besides
+        the gcc one. An up-to-date FMU with more platforms than asked for is reused as it is
+        (so a plain build keeps the binaries of an earlier ``--platforms all`` build).
 
     Returns
     -------
@@ -208,16 +234,25 @@ def build_fmu(
     Raises
     ------
     RuntimeError
-        If the build fails (with CMake's output) or produces no binary.
+        If the build fails (with CMake's output) or produces no binary;
+        ``fmi_runtime.cross.CrossBuildError`` if a cross compilation fails or zig is missing.
     """
     out = Path(out_dir) if out_dir is not None else DEFAULT_OUT_DIR
     out.mkdir(parents=True, exist_ok=True)
     out = out.resolve()  # CMake needs absolute source paths
     fmu = out / f"{spec.model_identifier}.fmu"
     stamp = out / f"{spec.model_identifier}.fmu.sha256"
+    platform_stamp = out / f"{spec.model_identifier}.fmu.platforms"
+    platforms = cross.parse_platforms(",".join(platforms)) if platforms else ()
     wanted = digest(spec)
     with _locked(out / f".{spec.model_identifier}.lock"):
-        if not force and fmu.exists() and stamp.exists() and stamp.read_text().strip() == wanted:
+        if (
+            not force
+            and fmu.exists()
+            and stamp.exists()
+            and stamp.read_text().strip() == wanted
+            and _has_platforms(platform_stamp, platforms)
+        ):
             return fmu
         with tempfile.TemporaryDirectory(dir=out, prefix=f".{spec.model_identifier}-") as tmp:
             unzipdir = Path(tmp) / "fmu"
@@ -230,8 +265,19 @@ def build_fmu(
             binary = unzipdir / "binaries" / folder / f"{spec.model_identifier}.so"
             if not binary.exists():
                 raise RuntimeError(f"the build did not produce {binary}")
+            if platforms:
+                cross.add_binaries(
+                    unzipdir,
+                    spec.model_identifier,
+                    spec.source_names(),
+                    spec.fmi_version,
+                    platforms,
+                )
             partial = Path(tmp) / fmu.name
             _zip_directory(unzipdir, partial)
+            platform_stamp.unlink(missing_ok=True)
             os.replace(partial, fmu)
         stamp.write_text(wanted + "\n")
+        if platforms:
+            platform_stamp.write_text(_platforms_stamp(platforms))
     return fmu

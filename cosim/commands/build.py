@@ -14,20 +14,31 @@ from cosim.commands.common import (
 
 def _cmd_build(args: argparse.Namespace) -> int:
     """Build (or reuse up-to-date) every FMU of the project into ``args.out``; with
-    ``--scenario`` only the controller copy starting at the scenario's values."""
+    ``--scenario`` only the controller copy starting at the scenario's values; with
+    ``--platforms`` with binaries cross-compiled for those platforms too."""
+    from fmi_runtime.cross import CrossBuildError, parse_platforms
+
+    try:
+        platforms = parse_platforms(args.platforms) if args.platforms else ()
+    except ValueError as exc:
+        return fail("build", exc, 2)
     if args.scenario is not None:
         from cosim.experiments.scenario_fmu import build_scenario_controller
         from cosim.experiments.scenarios import load_scenario
 
         try:
-            path = build_scenario_controller(load_scenario(args.scenario), args.out)
-        except ValueError as exc:
+            path = build_scenario_controller(load_scenario(args.scenario), args.out, platforms)
+        except (ValueError, CrossBuildError) as exc:
             return fail("build", exc, 2)
         print(f"{path.stem}: {path}")
         return 0
     from cosim.fmus import build_all
 
-    for name, path in build_all(args.out, verbose=args.verbose).items():
+    try:
+        built = build_all(args.out, verbose=args.verbose, platforms=platforms)
+    except CrossBuildError as exc:
+        return fail("build", exc, 2)
+    for name, path in built.items():
         print(f"{name}: {path}")
     return 0
 
@@ -39,6 +50,13 @@ def add_build(subparsers: argparse._SubParsersAction) -> None:
         "--scenario",
         help="build only SafetyController_<name>.fmu, the controller whose parameters start "
         "at the scenario's values (a shipped name or a TOML file)",
+    )
+    p.add_argument(
+        "--platforms",
+        metavar="LIST",
+        help="also cross-compile the FMUs' sources with zig (pip install ziglang) for these "
+        "platforms: all, or a comma-separated list of win64, darwin64 (x86_64 and arm64), "
+        "aarch64-linux (default: linux64 only)",
     )
     p.add_argument("--verbose", action="store_true", help="show CMake's output")
     p.set_defaults(func=_cmd_build)

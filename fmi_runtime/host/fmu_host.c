@@ -6,6 +6,9 @@
  * logger on stderr, and prints CSV on stdout.
  *
  * Build:  gcc -O2 -o fmu_host fmu_host.c fmu_loader.c -ldl -lm  (-I<dir with fmi2Functions.h>)
+ * For Windows or aarch64 Linux: zig cc -target x86_64-windows-gnu (aarch64-linux-gnu) ...
+ * (fmi_runtime.host.build_c_host(directory, target)); the Windows build loads FMUs with
+ * LoadLibraryA, and its binary runs under wine.
  * (fmu_loader.c, the dlopen + dlsym of the FMI functions, is shared with the native batch
  * master cosim/engine/native/batch_master.c.)
  *
@@ -40,6 +43,9 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+#ifdef _WIN32
+#include <windows.h> /* QueryPerformanceCounter */
+#endif
 
 #include "fmi2Functions.h"
 #include "fmu_loader.h"
@@ -136,11 +142,20 @@ static int compareDouble(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
+#ifdef _WIN32
+static double now(void) {
+    LARGE_INTEGER count, frequency;
+    QueryPerformanceCounter(&count);
+    QueryPerformanceFrequency(&frequency);
+    return (double)count.QuadPart / (double)frequency.QuadPart;
+}
+#else
 static double now(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
+#endif
 
 static void usage(void) {
     fprintf(stderr, "usage: fmu_host --plant SO GUID URI [--controller SO GUID URI] [--step H] "

@@ -1,15 +1,48 @@
 /* fmu_loader.c -- see fmu_loader.h. */
-#include <dlfcn.h>
 #include <stdio.h>
 #include <string.h>
 
+#ifdef _WIN32
+#include <windows.h>
+#else
+#include <dlfcn.h>
+#endif
+
 #include "fmu_loader.h"
 
-/* dlsym(lib, name); on the first missing symbol (*ok still 1) the message, and *ok = 0. */
+/* The platform's shared-library calls: dlopen / dlsym / dlclose, or on Windows LoadLibraryA /
+ * GetProcAddress / FreeLibrary (the same FmuFunctions for the C host built for win64). */
+#ifdef _WIN32
+static void *open_library(const char *so) { return (void *)LoadLibraryA(so); }
+
+static void *find_symbol(void *lib, const char *name)
+{
+    FARPROC p = GetProcAddress((HMODULE)lib, name);
+    void *q;
+    memcpy(&q, &p, sizeof q); /* a function pointer as the void * FmuFunctions stores */
+    return q;
+}
+
+static void close_library(void *lib) { FreeLibrary((HMODULE)lib); }
+
+static const char *load_error(void)
+{
+    static char text[64];
+    snprintf(text, sizeof text, "LoadLibrary error %lu", (unsigned long)GetLastError());
+    return text;
+}
+#else
+static void *open_library(const char *so) { return dlopen(so, RTLD_NOW | RTLD_LOCAL); }
+static void *find_symbol(void *lib, const char *name) { return dlsym(lib, name); }
+static void close_library(void *lib) { dlclose(lib); }
+static const char *load_error(void) { return dlerror(); }
+#endif
+
+/* The symbol `name`; on the first missing symbol (*ok still 1) the message, and *ok = 0. */
 static void *symbol(void *lib, const char *name, const char *so, char *err, size_t errlen,
                     int *ok)
 {
-    void *p = dlsym(lib, name);
+    void *p = find_symbol(lib, name);
     if (!p && *ok) {
         snprintf(err, errlen, "missing symbol %s in %s", name, so);
         *ok = 0;
@@ -21,9 +54,9 @@ int fmu_load(FmuFunctions *f, const char *so, char *err, size_t errlen)
 {
     int ok = 1;
     memset(f, 0, sizeof *f);
-    f->lib = dlopen(so, RTLD_NOW | RTLD_LOCAL);
+    f->lib = open_library(so);
     if (!f->lib) {
-        snprintf(err, errlen, "cannot load %s: %s", so, dlerror());
+        snprintf(err, errlen, "cannot load %s: %s", so, load_error());
         return -1;
     }
 #define SYM(field, type, name) f->field = (type *)symbol(f->lib, name, so, err, errlen, &ok)
@@ -48,6 +81,6 @@ int fmu_load(FmuFunctions *f, const char *so, char *err, size_t errlen)
 
 void fmu_unload(FmuFunctions *f)
 {
-    if (f->lib) dlclose(f->lib);
+    if (f->lib) close_library(f->lib);
     memset(f, 0, sizeof *f);
 }

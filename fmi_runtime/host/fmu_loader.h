@@ -1,5 +1,6 @@
 /*
- * fmu_loader.h -- load the FMI 2.0 Co-Simulation functions of an FMU binary (dlopen + dlsym).
+ * fmu_loader.h -- load the FMI 2.0 Co-Simulation functions of an FMU binary (dlopen + dlsym;
+ * on Windows LoadLibraryA + GetProcAddress).
  *
  * Shared by the two C masters of the project: the C host (fmi_runtime/host/fmu_host.c) and
  * the native batch master (cosim/engine/native/batch_master.c); both compile fmu_loader.c.
@@ -13,7 +14,7 @@
 
 /* The FMI functions a co-simulation master calls, from one loaded binary. */
 typedef struct {
-    void *lib; /* the dlopen handle */
+    void *lib; /* the dlopen (Windows: LoadLibraryA) handle */
     fmi2InstantiateTYPE *instantiate;
     fmi2FreeInstanceTYPE *freeInstance;
     fmi2SetupExperimentTYPE *setupExperiment;
@@ -30,8 +31,8 @@ typedef struct {
 /*
  * Load the binary `so` (RTLD_NOW | RTLD_LOCAL) and look up every function of FmuFunctions.
  * Returns 0 on success; else -1 with the library closed, *f zeroed and a message in err
- * (errlen bytes): "cannot load SO: <dlerror>" or "missing symbol NAME in SO" (the first
- * missing one).
+ * (errlen bytes): "cannot load SO: <dlerror>" (Windows: "LoadLibrary error <code>") or
+ * "missing symbol NAME in SO" (the first missing one).
  */
 int fmu_load(FmuFunctions *f, const char *so, char *err, size_t errlen);
 
