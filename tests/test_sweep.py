@@ -11,7 +11,13 @@ import pytest
 from cosim.cli import main
 from cosim.experiments.pipeline import prepare_runner
 from cosim.experiments.scenarios import load_scenario
-from cosim.experiments.sweep import RunConfig, SweepGrid, random_initial_states, run_sweep
+from cosim.experiments.sweep import (
+    RunConfig,
+    SweepGrid,
+    flat_config,
+    random_initial_states,
+    run_sweep,
+)
 from cosim.reports.study import write_figures, write_sweep
 
 
@@ -156,3 +162,28 @@ def test_dask_local_cluster_executor_gives_the_same_rows(runner, tmp_path):
     assert [{k: v for k, v in r.items() if k not in drop} for r in remote.rows] == [
         {k: v for k, v in r.items() if k not in drop} for r in local.rows
     ]
+
+
+def test_a_reference_is_cached_by_content_whatever_asked_for_it(tmp_path):
+    """The same continuous-time reference asked for by two engines runs once; each
+    configuration gets its row with its own configuration columns."""
+    configs = [
+        RunConfig.of("example1", controller="qp", Ts=0.0, stop_time=0.5, engine=e)
+        for e in ("fmpy", "native")
+    ]
+    assert configs[0] != configs[1] and configs[0].key("a") == configs[1].key("b")
+    calls = []
+
+    def run(cfg):
+        calls.append(cfg)
+        return flat_config(cfg) | {"min_h": 0.5}
+
+    with ThreadPoolExecutor(2) as ex:
+        first = run_sweep(configs, tmp_path, executor=ex, run=run, progress=False)
+        again = run_sweep(configs, tmp_path, executor=ex, run=run, progress=False)
+    assert len(calls) == 1 and first.failed == []
+    assert [r["engine"] for r in first.rows] == [r["engine"] for r in again.rows]
+    assert [r["engine"] for r in first.rows] == ["fmpy", "native"] and again.cached == 2
+    assert first.rows[0]["min_h"] == first.rows[1]["min_h"] == 0.5
+    sampled = RunConfig.of("example1", controller="qp", Ts=0.01, stop_time=0.5)
+    assert sampled.key("a") != sampled.key("b")  # a co-simulation depends on the FMUs

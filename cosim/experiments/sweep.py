@@ -18,8 +18,9 @@ Parallelism: ``run_sweep(configs, executor=...)`` takes any
 the same sweep runs on a cluster through e.g. ``dask.distributed.Client().get_executor()``.
 
 Bounds and interruption: ``run_timeout`` bounds each run's wall-clock time with SIGALRM in
-the worker (so it needs a worker whose main thread runs the batch, as the default process
-pool's; the native engine's C loop is checked when it returns); a run over it is a failed
+a worker whose main thread runs the batch (the default process pool's), with a timer raising
+in the worker's thread otherwise (a dask worker's; the native engine's C loop is checked
+when it returns either way); a run over it is a failed
 row, not cached, and is tried again by the next sweep. The continuous-time reference also
 stops at its own budgets (``cosim.experiments.reference``), which fails its row as well.
 On an interruption (Ctrl-C) the workers of the default pool are terminated at once; the
@@ -39,6 +40,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from itertools import product
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -130,10 +132,17 @@ class RunConfig:
 
     def key(self, versions: str = "") -> str:
         """SHA-256 of the configuration, the scenario it resolves to (so an edited
-        scenario file is a new run), the FMU versions and CACHE_VERSION."""
+        scenario file is a new run), the FMU versions and CACHE_VERSION.
+
+        A continuous-time reference is cached by content: the resolved scenario, its
+        rest radius and the version of the Python code it runs (``reference_version``),
+        whatever study, engine or coupling asked for it."""
         sc = asdict(self.scenario_object())
         sc.pop("source", None)
-        text = json.dumps([asdict(self), sc, versions, CACHE_VERSION], sort_keys=True)
+        if self.continuous:
+            text = json.dumps(["reference", sc, self.rest_rho, reference_version()], sort_keys=True)
+        else:
+            text = json.dumps([asdict(self), sc, versions, CACHE_VERSION], sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def plant_steps_per_sample(self, Ts: float) -> int:
@@ -169,6 +178,22 @@ def _grid_axes(given: Mapping[str, Sequence[Any]]) -> dict[str, Sequence[Any]]:
     controller, DEFAULT_TS)."""
     axes = {s.name: (s.default,) for s in SETTINGS} | {"controller": MODES}
     return axes | dict(given)
+
+
+@lru_cache(maxsize=1)
+def reference_version() -> str:
+    """SHA-256 of the Python sources a continuous-time reference runs (the controller's
+    math, the reference, the metrics) and CACHE_VERSION: part of its cache key."""
+    root = Path(__file__).resolve().parents[2]
+    files = sorted((root / "fmu_controller").glob("*.py"))
+    files += sorted((root / "fmu_controller" / "generated").glob("*.py"))
+    files += [
+        root / "cosim" / "experiments" / n for n in ("reference.py", "metrics.py", "sweep.py")
+    ]
+    h = hashlib.sha256(str(CACHE_VERSION).encode())
+    for f in files:
+        h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 @dataclass
@@ -350,29 +375,78 @@ def run_batch(
     """Run configurations one after the other in this process: (row, None) or (None,
     the error). One task of a sweep: the native engine loads the FMUs once per process.
 
-    ``timeout``: seconds per run (SIGALRM; this process's main thread only); a run over
-    it gives ``RunTimeout``.
+    ``timeout``: seconds per run (:class:`_Alarm`: SIGALRM in a process's main thread, as
+    in the default pool; in another thread, as in a dask worker, ``RunTimeout`` raised in
+    that thread by a timer); a run over it gives ``RunTimeout``.
     """
     out: list[tuple[dict[str, Any] | None, str | None]] = []
-    if timeout is not None:
-        signal.signal(signal.SIGALRM, _alarm)
+    alarm = _Alarm(timeout) if timeout is not None else None
     for cfg in configs:
         try:
-            if timeout is not None:
-                signal.setitimer(signal.ITIMER_REAL, timeout)
+            if alarm is not None:
+                alarm.arm()
             out.append((run(cfg), None))
         except RunTimeout as exc:
             out.append((None, f"RunTimeout: {str(exc) or f'run exceeded {timeout:g} s'}"))
         except Exception as exc:  # noqa: BLE001 - a failed run is reported, not fatal
             out.append((None, f"{type(exc).__name__}: {exc}"))
         finally:
-            if timeout is not None:
-                signal.setitimer(signal.ITIMER_REAL, 0)
+            if alarm is not None:
+                alarm.disarm()
     return out
 
 
 def _alarm(signum: int, frame: Any) -> None:
     raise RunTimeout
+
+
+class _Alarm:
+    """``RunTimeout`` in the calling thread ``seconds`` after ``arm`` unless ``disarm``ed
+    first. Python code is interrupted between two of its bytecodes either way (a call into
+    C, like one FMU step, finishes first)."""
+
+    def __init__(self, seconds: float):
+        import threading
+
+        self.seconds = seconds
+        self.main = threading.current_thread() is threading.main_thread()
+        self.thread = threading.get_ident()
+        self.lock = threading.Lock()
+        self.timer: Any = None
+        if self.main:
+            signal.signal(signal.SIGALRM, _alarm)
+
+    def arm(self) -> None:
+        if self.main:
+            signal.setitimer(signal.ITIMER_REAL, self.seconds)
+            return
+        import threading
+
+        self.timer = threading.Timer(self.seconds, self._fire)
+        self.timer.daemon = True
+        self.timer.start()
+
+    def _fire(self) -> None:
+        import ctypes
+
+        with self.lock:
+            if self.timer is not None:
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(
+                    ctypes.c_ulong(self.thread), ctypes.py_object(RunTimeout)
+                )
+
+    def disarm(self) -> None:
+        if self.main:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            return
+        import ctypes
+
+        with self.lock:
+            if self.timer is not None:
+                self.timer.cancel()
+                self.timer = None
+                # a RunTimeout set but not yet raised is dropped
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(self.thread), None)
 
 
 def ignore_interrupt() -> None:
@@ -447,15 +521,26 @@ def run_sweep(
         else:
             sink(i, row)
 
-    wanted = {cfg.key(versions): i for i, cfg in enumerate(configs)}
+    # configurations with one key (references asked for by several studies or engines)
+    # run once; each gets the row with its own configuration columns
+    same: dict[str, list[int]] = {}
+    for i, cfg in enumerate(configs):
+        same.setdefault(cfg.key(versions), []).append(i)
+    wanted = {key: indices[0] for key, indices in same.items()}
+
+    def deliver_all(key: str, row: dict[str, Any]) -> None:
+        for i in same[key]:
+            deliver(i, _with_config(row, configs[i]))
+
     for key, row in _cached_rows(cache, wanted):
-        deliver(wanted.pop(key), row)
+        wanted.pop(key)
+        deliver_all(key, row)
     n_cached = done
     todo = sorted(wanted.items(), key=lambda item: item[1])
     batches = [todo[k : k + batch_size] for k in range(0, len(todo), max(1, batch_size))]
     failed: list[dict[str, Any]] = []
     bar = _Progress(len(configs), n_cached, progress)
-    workers = jobs or os.cpu_count() or 1
+    workers = jobs or (_capacity(executor) if batches else None) or os.cpu_count() or 1
     own = executor is None and batches
     if own:  # multiprocessing (~20 ms to import) only when there are runs to compute
         from concurrent.futures import ProcessPoolExecutor
@@ -484,12 +569,12 @@ def run_sweep(
             except Exception as exc:  # noqa: BLE001 - a lost task fails its runs
                 outcomes = [(None, f"{type(exc).__name__}: {exc}")] * len(batch)
             good = []
-            for (key, i), (row, error) in zip(batch, outcomes, strict=True):
+            for (key, _), (row, error) in zip(batch, outcomes, strict=True):
                 if row is None:
-                    failed.append(flat_config(configs[i]) | {"error": error})
+                    failed += [flat_config(configs[j]) | {"error": error} for j in same[key]]
                 else:
                     good.append((key, row))
-                    deliver(i, row)
+                    deliver_all(key, row)
             _write_cached(cache, good, batch_size)
             bar.update(len(batch), len(failed))
             nxt = next(queue, None)
@@ -504,6 +589,22 @@ def run_sweep(
         bar.close()
     ordered = [rows[i] for i in sorted(rows)]
     return SweepResult(ordered, failed, n_cached, time.perf_counter() - started)
+
+
+def _with_config(row: dict[str, Any], config: RunConfig) -> dict[str, Any]:
+    """A reference's row with the configuration columns of ``config`` (a row cached by
+    content may come from a run another configuration asked for)."""
+    if not config.continuous:
+        return row
+    return row | {k: v for k, v in flat_config(config).items() if k != "stop_time"}
+
+
+def _capacity(executor: Executor | None) -> int | None:
+    """The workers of a given executor, if it tells (``max_workers``, e.g. a
+    ``cosim.experiments.cluster.ClusterExecutor``'s threads; a process pool's)."""
+    if executor is None:
+        return None
+    return getattr(executor, "max_workers", None) or getattr(executor, "_max_workers", None)
 
 
 def _cached_rows(cache: Path, wanted: dict[str, int]) -> Iterator[tuple[str, dict[str, Any]]]:
