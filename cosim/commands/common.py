@@ -100,6 +100,12 @@ def execution(args: argparse.Namespace):
     the options of ``add_engine_options`` and ``--quiet``."""
     from cosim.experiments.pipeline import Execution
 
+    tls = None
+    files = (args.tls_ca_file, args.tls_cert, args.tls_key)
+    if any(f is not None for f in files):
+        from cosim.experiments.cluster import TLS
+
+        tls = TLS(*files)
     return Execution(
         fmu_dir=args.fmu_dir,
         cache=args.cache,
@@ -107,6 +113,8 @@ def execution(args: argparse.Namespace):
         batch_size=getattr(args, "batch_size", None),
         run_timeout=args.run_timeout,
         progress=not args.quiet,
+        scheduler=args.scheduler,
+        tls=tls,
     )
 
 
@@ -166,10 +174,15 @@ def add_fmu_dir(p: argparse.ArgumentParser) -> None:
 
 def add_engine_options(p: argparse.ArgumentParser) -> None:
     """How sweep and study execute their runs: --jobs, --cache, --fmu-dir, --engine,
-    --batch-size, --run-timeout."""
+    --batch-size, --run-timeout, --scheduler and its --tls-* files."""
     from cosim.engine import ENGINES
 
-    p.add_argument("--jobs", type=int, help="worker processes (default: the machine's cores)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        help="worker processes of the local pool (default: the machine's cores; not with "
+        "--scheduler)",
+    )
     p.add_argument("--cache", help="run cache directory (default: OUT/cache)")
     add_fmu_dir(p)
     p.add_argument(
@@ -191,6 +204,34 @@ def add_engine_options(p: argparse.ArgumentParser) -> None:
         "tried again by the next identical command (default: none; continuous-time "
         "references stop at 60 s)",
     )
+    add_cluster_options(p)
+
+
+def add_cluster_options(p: argparse.ArgumentParser) -> None:
+    """``--scheduler`` and the ``--tls-*`` files (part of ``add_engine_options``; read
+    by ``execution``)."""
+    cluster = p.add_argument_group(
+        "cluster", "run on dask.distributed instead of the local pool (docs/cluster.md)"
+    )
+    cluster.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="local:N starts N local worker processes (listening on 127.0.0.1 only); "
+        "tls://HOST:PORT is a running dask scheduler, reached over TLS (tcp:// only to "
+        "127.0.0.1 or localhost); the workers need the package only: the FMUs and "
+        "scenario files are sent to them with their SHA-256",
+    )
+    for option, what in (
+        ("--tls-ca-file", "the CA certificate the scheduler's certificate is checked against"),
+        ("--tls-cert", "this client's certificate"),
+        ("--tls-key", "this client's private key"),
+    ):
+        cluster.add_argument(
+            option,
+            metavar="PEM",
+            help=f"with a tls:// scheduler: {what} (default: dask's configuration, "
+            "distributed.comm.tls.*)",
+        )
 
 
 def add_coupling_options(p: argparse.ArgumentParser) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from cosim.commands.common import (
+    add_cluster_options,
     add_fmu_dir,
     add_settings,
     check_setting_axes,
@@ -172,6 +173,7 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         "(default: none; continuous-time references stop at 60 s)",
     )
     add_fmu_dir(p)
+    add_cluster_options(p)
     p.add_argument(
         "--render-only",
         action="store_true",

@@ -6,8 +6,9 @@ the coupling study, the demo) builds a :class:`Plan` and hands it to :func:`exec
 1. every run's scenario is resolved and validated, before any FMU is built;
 2. the FMUs are built or reused (``cosim.fmus``) and the runs execute on the executor
    (:class:`Execution`: the default local process pool, any ``concurrent.futures``
-   executor such as a dask client's, cached per run and resumable,
-   ``cosim.experiments.sweep.run_sweep``);
+   executor such as a dask client's, or a dask cluster by its address, ``scheduler``, to
+   which the FMUs and scenario files travel as bytes, ``cosim.experiments.cluster``; cached
+   per run and resumable, ``cosim.experiments.sweep.run_sweep``);
 3. every row streams to ``OUT/<name>-rows.jsonl`` as it comes (cached ones too), so a
    study of any size keeps what it computed on disk;
 4. the data file ``OUT/<name>.json`` is written: ``{"study", "info", "rows", "failed"}``,
@@ -27,12 +28,15 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.engine.results import atomic_writer, write_json
 from cosim.experiments.records import run_name
 from cosim.experiments.sweep import BATCH_SIZE, RunConfig, flat_config, run_sweep
 from fmu_controller.settings import variant_of
+
+if TYPE_CHECKING:
+    from cosim.experiments.cluster import TLS
 
 Row = dict[str, Any]
 #: Where a recording plan's runs write their trajectories: ``OUT/runs``.
@@ -90,6 +94,17 @@ class Execution:
         A progress bar or progress lines on stderr.
     run : callable, optional
         The function executing one RunConfig (default ``run_one`` bound to the FMUs).
+    scheduler : str, optional
+        Run on a dask.distributed cluster instead (``cosim.experiments.cluster``):
+        ``local:N`` starts N local worker processes, ``tls://HOST:PORT`` is a running
+        scheduler (``tcp://`` only on this machine); the workers get the FMUs and the
+        scenario files as bytes (``ShippedRunner``). Excludes ``jobs`` and ``executor``.
+    tls : cluster.TLS, optional
+        The client's TLS files for a remote scheduler (default: dask's configuration).
+
+    The cluster of ``scheduler`` starts (or is connected to) at the first run to compute
+    and serves every later ``execute`` with this Execution (a study of several rounds
+    starts it once); :meth:`close` shuts it down, else the end of the process does.
     """
 
     fmu_dir: str | os.PathLike | None = None
@@ -100,6 +115,15 @@ class Execution:
     run_timeout: float | None = None
     progress: bool = True
     run: Callable[[RunConfig], Row] | None = None
+    scheduler: str | None = None
+    tls: TLS | None = None
+    _cluster: Any = field(default=None, init=False, repr=False, compare=False)
+
+    def close(self) -> None:
+        """Shut the cluster of ``scheduler`` down, if one was started or connected to."""
+        if self._cluster is not None:
+            self._cluster.shutdown(cancel_futures=True)
+            self._cluster = None
 
 
 def validate(configs: Iterable[RunConfig]) -> None:
@@ -165,6 +189,7 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
     started = time.perf_counter()
     configs = list(dict.fromkeys(plan.configs))
     validate(configs)
+    cluster = _cluster(how, plan)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     records = out / RECORDS if plan.record else None
@@ -175,6 +200,10 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
 
         fmus = default_fmus(how.fmu_dir)
         run, versions = bound_runner(fmus, records), fmu_versions(fmus)
+        if cluster is not None:
+            from cosim.experiments.cluster import ShippedRunner
+
+            run = ShippedRunner.of(fmus, configs, records)
     engines = {c.engine for c in configs} or {"fmpy"}
     batch = how.batch_size or plan.batch_scale * max(BATCH_SIZE[e] for e in engines)
     cache = Path(how.cache if how.cache is not None else out / "cache")
@@ -194,7 +223,7 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
         result = run_sweep(
             configs,
             cache,
-            executor=how.executor,
+            executor=cluster or how.executor,
             jobs=how.jobs,
             progress=how.progress,
             versions=versions,
@@ -203,6 +232,7 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
             sink=sink,
             run_timeout=how.run_timeout,
         )
+    workers = cluster.workers_used if cluster is not None else None
     rows = [kept[i] for i in sorted(kept)]
     computed = len(rows) - result.cached
     info = dict(plan.info) | {
@@ -210,7 +240,7 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
         "cached": result.cached,
         "computed": computed,
         "failed": len(result.failed),
-        "jobs": (how.jobs or os.cpu_count()) if computed else None,
+        "jobs": (workers or how.jobs or os.cpu_count()) if computed else None,
         "engine": "+".join(sorted(engines)),
         "total_time_s": time.perf_counter() - started,
         "sweep_wall_time_s": result.wall_time_s,
@@ -218,9 +248,33 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
         "fmu_versions": versions,
         "versions": provenance(),
     }
+    if how.scheduler is not None:
+        info["scheduler"] = how.scheduler
     data = {"study": plan.name, "info": info, "rows": rows, "failed": result.failed}
     write_json(data_path(out, plan.name), data)
     return data
+
+
+def _cluster(how: Execution, plan: Plan):
+    """The ``ClusterExecutor`` of ``how.scheduler`` (None without one), checked before any
+    FMU is built; it starts or connects at the first run to compute, once per ``how``."""
+    if how.scheduler is None:
+        return None
+    from cosim.experiments.cluster import ClusterExecutor, parse_scheduler
+
+    if how.jobs is not None:
+        raise ValueError("--jobs and --scheduler exclude each other (local:N: N workers)")
+    if how.executor is not None:
+        raise ValueError("an executor and a scheduler exclude each other")
+    scheduler = parse_scheduler(how.scheduler)
+    if plan.record and not scheduler.local:
+        raise ValueError(
+            f"{plan.name}: its runs record trajectories on this machine's disk: run it "
+            "locally or on --scheduler local:N"
+        )
+    if how._cluster is None:
+        how._cluster = ClusterExecutor(scheduler, how.tls)
+    return how._cluster
 
 
 def read_data(out_dir: str | os.PathLike, name: str) -> dict:
