@@ -107,3 +107,29 @@ def test_interrupted_statistical_study_resumes_from_its_cache(small_study, fmus,
     page = doc.read_text()
     doc.unlink()
     assert main([*args, "--render-only"]) == 0 and doc.read_text() == page
+
+
+def test_page_shows_the_certified_periods_and_the_runs_behind_them():
+    """With the sequential test's data the headline has numbers, not only '—'."""
+    data = json.loads(statistics.data_path(DOC).read_text(encoding="utf-8"))
+    data["certified"] = [
+        {
+            "scenario": "example1",
+            "variant": "qp",
+            "delay_samples": 1,
+            "largest_certified_Ts": 0.01,
+            "runs_at_answer": 368,
+            "runs": 1204,
+        }
+    ]
+    data["certify_test"] = {
+        "target": 0.01,
+        "confidence": 0.95,
+        "batch": 50,
+        "max_runs": 3000,
+        "looks": [368, 736, 1472],
+    }
+    text = statistics.render(data)
+    assert "### Certified by the sequential test" in text
+    assert "| example1 | qp | 1 | 10 ms | 368 | 1204 |" in text
+    assert "after 368, 736, 1472 runs" in text

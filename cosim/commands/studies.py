@@ -77,6 +77,13 @@ def add_sweep(subparsers: argparse._SubParsersAction) -> None:
         help="N random initial states inside the safe set per scenario",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random initial states")
+    p.add_argument(
+        "--certify",
+        action="store_true",
+        help="with --random-ics: also certify every grid point by the sequential test "
+        "(cosim certify, docs/certify.md; its first runs are the study's) and show the "
+        "largest certified Ts with the runs behind it",
+    )
     p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
     add_engine_options(p)
     p.add_argument(
@@ -253,7 +260,28 @@ def _statistical_study(args: argparse.Namespace) -> int:
     except (RegionError, ValueError, OSError, RuntimeError) as exc:
         return fail("study", exc, 2)
     info = page_info(data) | {"seed": args.seed}
-    doc = write_statistics(doc, data["rows"], figures, info)
+    certified = None
+    if args.certify:  # the sequential test on the same grid, its first runs these
+        from cosim.experiments import plans
+        from cosim.experiments.certify import certify
+        from cosim.experiments.sequential import SequentialTest
+        from cosim.reports.statistics import LEVEL, TARGET
+
+        how = execution(args)
+        how.cache = how.cache or Path(args.out) / "cache"
+        certified = certify(
+            plans.EXAMPLES,
+            Path(args.out) / "certify",
+            variants=plans.STATS_VARIANTS,
+            delays=plans.STATS_DELAYS,
+            ts_grid=plans.STATS_TS,
+            test=SequentialTest(TARGET, LEVEL),
+            seed=args.seed,
+            engine=engine,
+            how=how,
+            log=None if args.quiet else print,
+        )
+    doc = write_statistics(doc, data["rows"], figures, info, certified)
     print(summary_line(data, f"{doc}, {data_path(doc)}"))
     return report_failures(data)
 

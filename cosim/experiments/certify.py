@@ -186,6 +186,7 @@ def certify(
                 "variant": v,
                 "delay_samples": d,
                 "largest_certified_Ts": largest_certified(ps),
+                "runs_at_answer": next((p.n for p in ps if p.Ts == largest_certified(ps)), None),
                 "runs": sum(p.n for p in ps),
             }
             for (sc, v, d), ps in groups.items()

@@ -166,8 +166,11 @@ def write_statistics(
     rows: Sequence[Row],
     figure_dir: str | os.PathLike,
     info: dict[str, Any],
+    certified: dict[str, Any] | None = None,
 ) -> Path:
-    """Figures, the page's data (counts, region, info) and the page from the runs' rows."""
+    """Figures, the page's data (counts, region, info) and the page from the runs' rows;
+    ``certified``: the data of ``cosim certify`` on the same grid (its groups' answers are
+    the page's headline)."""
     doc = Path(doc)
     cell_list = cells(rows)
     figs = write_figures(figure_dir, cell_list)
@@ -179,6 +182,9 @@ def write_statistics(
         "figures": {p.name: os.path.relpath(p, doc.parent) for p in figs},
         "cells": cell_list,
     }
+    if certified is not None:
+        data["certified"] = certified["groups"]
+        data["certify_test"] = certified["test"]
     write_json(data_path(doc), data)
     return write_statistics_page(doc)
 
@@ -244,9 +250,35 @@ def render(data: dict[str, Any]) -> str:
     ]
     certified = largest_safe_ts(cell_list)
     clean = largest_safe_ts(cell_list, target=clopper_pearson(0, n)[1])
+    sequential = {
+        (Path(g["scenario"]).stem, g["variant"], g["delay_samples"]): g
+        for g in data.get("certified") or []
+    }
     for key in sorted(certified):
         sc, var, d = key
         lines.append(f"| {sc} | {var} | {d} | {ms(certified[key])} | {ms(clean.get(key))} |")
+    if sequential:
+        test = data["certify_test"]
+        lines += [
+            "",
+            "### Certified by the sequential test",
+            "",
+            f"`cosim certify` on the same grid, states and seed (docs/certify.md): each point "
+            f"runs until the upper bound of P(violation) is <= {_pct(test['target'])} "
+            f"(certified, looked at after {', '.join(map(str, test['looks']))} runs) or its "
+            "lower bound is above it (refuted, looked at every "
+            f"{test['batch']} runs), at confidence {test['confidence']:g} across all looks; "
+            f"undecided at {test['max_runs']} runs. The runs of this study are its first ones.",
+            "",
+            "| example | variant | d | largest certified Ts | runs at that Ts | runs in all |",
+            "|---|---|---|---|---|---|",
+        ]
+        for key in sorted(sequential):
+            g = sequential[key]
+            lines.append(
+                f"| {key[0]} | {key[1]} | {key[2]} | {ms(g['largest_certified_Ts'])} | "
+                f"{g.get('runs_at_answer') or '—'} | {g['runs']} |"
+            )
     for name, rel in data["figures"].items():
         lines += ["", f"![{name}]({rel})"]
     lines += [
