@@ -45,12 +45,14 @@ def wine_path(path: str | os.PathLike) -> str:
 
 
 def host_args(fmu: Path, folder: str | None = None, windows: bool = False) -> list[str]:
-    """``SO GUID RESOURCE_URI`` of an FMU for the C host: its binary in
-    ``binaries/<folder>`` (default: this platform's), with ``windows`` the ``.dll`` and the
-    paths as a Windows host under wine sees them."""
+    """``SO GUID RESOURCE_URI`` of an FMU for the C host (FMI 3: the instantiation token for
+    GUID): its binary in ``binaries/<folder>`` (default: this platform's, ``linux64`` or
+    ``x86_64-linux``), with ``windows`` the ``.dll`` and the paths as a Windows host under wine
+    sees them."""
     md, directory = unpacked(fmu)
     name = f"{md.coSimulation.modelIdentifier}{'.dll' if windows else '.so'}"
-    so = Path(directory) / "binaries" / (folder or fmpy.platform) / name
+    native = fmpy.platform_tuple if md.fmiVersion.startswith("3") else fmpy.platform
+    so = Path(directory) / "binaries" / (folder or native) / name
     resources = Path(directory) / "resources"
     if windows:
         return [wine_path(so), md.guid, "file:///" + wine_path(resources).replace("\\", "/")]

@@ -1,9 +1,14 @@
 /*
- * fmu_host.c -- a minimal FMI 2.0 Co-Simulation host written in C (no Python).
+ * fmu_host.c -- a minimal FMI 2.0 / FMI 3.0 Co-Simulation host written in C (no Python).
  *
  * It dlopens FMU binaries, drives them through fmi2Instantiate / SetupExperiment
  * / Enter- and ExitInitializationMode / DoStep / GetReal / Terminate with a
- * logger on stderr, and prints CSV on stdout.
+ * logger on stderr, and prints CSV on stdout. A binary that exports
+ * fmi3InstantiateCoSimulation is driven through the FMI 3.0 functions instead
+ * (fmi3InstantiateCoSimulation without event mode or early return, start values set
+ * in Instantiated, fmi3EnterInitializationMode at t = 0, fmi3DoStep, fmi3GetFloat64;
+ * a step asking for event handling or termination is an error); GUID is then the
+ * instantiation token and VR the FMI 3 value reference.
  *
  * Build:  gcc -O2 -o fmu_host fmu_host.c fmu_loader.c -ldl -lm  (-I<dir with fmi2Functions.h>)
  * For Windows or aarch64 Linux: zig cc -target x86_64-windows-gnu (aarch64-linux-gnu) ...
@@ -53,8 +58,11 @@
 #define MAX_ITEMS 128
 
 typedef struct {
-    FmuFunctions fn; /* the binary's FMI functions (fmu_loader.h) */
+    int fmi3;           /* 1: an FMI 3.0 binary, driven through fn3 / c3 */
+    FmuFunctions fn;    /* the binary's FMI 2 functions (fmu_loader.h) */
     fmi2Component c;
+    Fmu3Functions fn3;  /* the binary's FMI 3 functions */
+    fmi3Instance c3;
 } Fmu;
 
 typedef struct { fmi2ValueReference vr; double value; int integer; } Assignment;
@@ -76,31 +84,97 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2St
 
 static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
+/* The FMI 3 logger; the instance environment is the instance name. */
+static void logger3(fmi3InstanceEnvironment env, fmi3Status status, fmi3String category,
+                    fmi3String message) {
+    logger(NULL, (fmi2String)env, (fmi2Status)status, category, "%s", message);
+}
+
 static void load(Fmu *f, const char *so) {
     char err[1024];
-    if (fmu_load(&f->fn, so, err, sizeof err) != 0) {
+    f->fmi3 = fmu_is_fmi3(so);
+    if ((f->fmi3 ? fmu_load3(&f->fn3, so, err, sizeof err) : fmu_load(&f->fn, so, err, sizeof err))
+        != 0) {
         fprintf(stderr, "fmu_host: %s\n", err);
         exit(2);
     }
 }
 
-static void check(fmi2Status status, const char *what) {
+/* fmi2Status and fmi3Status number OK, Warning, Discard, Error, Fatal alike. */
+static void check(int status, const char *what) {
     if (status > fmi2Warning) {
-        fprintf(stderr, "fmu_host: %s failed with status %d\n", what, (int)status);
+        fprintf(stderr, "fmu_host: %s failed with status %d\n", what, status);
         exit(2);
     }
 }
 
-static void setAll(Fmu *f, const Assignment *a, int n, const char *what) {
-    for (int k = 0; k < n; k++) {
-        const fmi2Integer i = (fmi2Integer)a[k].value;
-        check(a[k].integer ? f->fn.setInteger(f->c, &a[k].vr, 1, &i)
-                           : f->fn.setReal(f->c, &a[k].vr, 1, &a[k].value), what);
+/* The calls of both FMI versions the host makes, on one variable (or n Reals). */
+static int getReals(Fmu *f, const fmi2ValueReference *vr, size_t n, double *values) {
+    return f->fmi3 ? (int)f->fn3.getFloat64(f->c3, vr, n, values, n)
+                   : (int)f->fn.getReal(f->c, vr, n, values);
+}
+
+static int setReal(Fmu *f, fmi2ValueReference vr, double value) {
+    return f->fmi3 ? (int)f->fn3.setFloat64(f->c3, &vr, 1, &value, 1)
+                   : (int)f->fn.setReal(f->c, &vr, 1, &value);
+}
+
+static int setInteger(Fmu *f, fmi2ValueReference vr, int value) {
+    const fmi3Int32 i3 = value;
+    const fmi2Integer i2 = value;
+    return f->fmi3 ? (int)f->fn3.setInt32(f->c3, &vr, 1, &i3, 1)
+                   : (int)f->fn.setInteger(f->c, &vr, 1, &i2);
+}
+
+static void doStep(Fmu *f, double t, double h, const char *what) {
+    if (f->fmi3) {
+        fmi3Boolean event = fmi3False, terminate = fmi3False, early = fmi3False;
+        fmi3Float64 reached = t;
+        check(f->fn3.doStep(f->c3, t, h, fmi3True, &event, &terminate, &early, &reached), what);
+        if (event || terminate || early) {
+            fprintf(stderr, "fmu_host: %s asked for %s at t = %.17g\n", what,
+                    event ? "event handling" : terminate ? "termination" : "an early return",
+                    reached);
+            exit(2);
+        }
+    } else {
+        check(f->fn.doStep(f->c, t, h, fmi2True), what);
     }
+}
+
+static void finish(Fmu *f, const char *what) {
+    if (f->fmi3) {
+        check(f->fn3.terminate(f->c3), what);
+        f->fn3.freeInstance(f->c3);
+    } else {
+        check(f->fn.terminate(f->c), what);
+        f->fn.freeInstance(f->c);
+    }
+}
+
+static void setAll(Fmu *f, const Assignment *a, int n, const char *what) {
+    for (int k = 0; k < n; k++)
+        check(a[k].integer ? setInteger(f, a[k].vr, (int)a[k].value)
+                           : setReal(f, a[k].vr, a[k].value), what);
 }
 
 static void start(Fmu *f, const char *name, const char *guid, const char *resources,
                   const Assignment *sets, int nsets) {
+    if (f->fmi3) {
+        f->c3 = f->fn3.instantiate(name, guid, resources, fmi3False, fmi3False, fmi3False,
+                                   fmi3False, NULL, 0, (fmi3InstanceEnvironment)name, logger3,
+                                   NULL);
+        if (!f->c3) {
+            fprintf(stderr, "fmu_host: fmi3InstantiateCoSimulation returned NULL for %s\n",
+                    name);
+            exit(2);
+        }
+        setAll(f, sets, nsets, "fmi3SetFloat64 (start values)");
+        check(f->fn3.enterInit(f->c3, fmi3False, 0.0, 0.0, fmi3False, 0.0),
+              "fmi3EnterInitializationMode");
+        check(f->fn3.exitInit(f->c3), "fmi3ExitInitializationMode");
+        return;
+    }
     f->c = f->fn.instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False,
                              fmi2False);
     if (!f->c) {
@@ -117,8 +191,8 @@ static void start(Fmu *f, const char *name, const char *guid, const char *resour
 static void transfer(Fmu *from, Fmu *to, const Link *links, int n) {
     for (int k = 0; k < n; k++) {
         double value;
-        check(from->fn.getReal(from->c, &links[k].from, 1, &value), "fmi2GetReal (link)");
-        check(to->fn.setReal(to->c, &links[k].to, 1, &value), "fmi2SetReal (link)");
+        check(getReals(from, &links[k].from, 1, &value), "fmi2GetReal (link)");
+        check(setReal(to, links[k].to, value), "fmi2SetReal (link)");
     }
 }
 
@@ -127,11 +201,11 @@ static void printRow(double t, Fmu *p, const Column *out, int nout, Fmu *c, cons
     double value;
     printf("%.17g", t);
     for (int k = 0; k < nout; k++) {
-        check(p->fn.getReal(p->c, &out[k].vr, 1, &value), "fmi2GetReal (output)");
+        check(getReals(p, &out[k].vr, 1, &value), "fmi2GetReal (output)");
         printf(",%.17g", value);
     }
     for (int k = 0; k < ncout; k++) {
-        check(c->fn.getReal(c->c, &cout[k].vr, 1, &value), "fmi2GetReal (controller output)");
+        check(getReals(c, &cout[k].vr, 1, &value), "fmi2GetReal (controller output)");
         printf(",%.17g", value);
     }
     printf("\n");
@@ -239,14 +313,13 @@ int main(int argc, char **argv) {
             if (cso) {
                 transfer(&plant, &controller, p2c, np2c);
                 transfer(&controller, &plant, c2p, nc2p);
-                check(controller.fn.doStep(controller.c, t, h, fmi2True),
-                      "fmi2DoStep (controller)");
+                doStep(&controller, t, h, "fmi2DoStep (controller)");
                 csamples[n] = now() - t0;
                 t0 = now();
             }
             setAll(&plant, inputs, ninputs, "fmi2SetReal (input)");
-            check(plant.fn.doStep(plant.c, t, h, fmi2True), "fmi2DoStep");
-            check(plant.fn.getReal(plant.c, ovr, (size_t)nout, ovalue), "fmi2GetReal");
+            doStep(&plant, t, h, "fmi2DoStep");
+            check(getReals(&plant, ovr, (size_t)nout, ovalue), "fmi2GetReal");
             samples[n] = now() - t0;
             t += h;
         }
@@ -274,20 +347,15 @@ int main(int argc, char **argv) {
             if (cso) {
                 transfer(&plant, &controller, p2c, np2c);
                 transfer(&controller, &plant, c2p, nc2p);
-                check(controller.fn.doStep(controller.c, t, h, fmi2True),
-                      "fmi2DoStep (controller)");
+                doStep(&controller, t, h, "fmi2DoStep (controller)");
             }
-            check(plant.fn.doStep(plant.c, t, h, fmi2True), "fmi2DoStep (plant)");
+            doStep(&plant, t, h, "fmi2DoStep (plant)");
             if ((n + 1) % every == 0 || n + 1 == steps)
                 printRow((n + 1) * h, &plant, out, nout, &controller, cout, cso ? ncout : 0);
         }
     }
 
-    check(plant.fn.terminate(plant.c), "fmi2Terminate");
-    plant.fn.freeInstance(plant.c);
-    if (cso) {
-        check(controller.fn.terminate(controller.c), "fmi2Terminate (controller)");
-        controller.fn.freeInstance(controller.c);
-    }
+    finish(&plant, "fmi2Terminate");
+    if (cso) finish(&controller, "fmi2Terminate (controller)");
     return 0;
 }

@@ -84,3 +84,45 @@ void fmu_unload(FmuFunctions *f)
     if (f->lib) close_library(f->lib);
     memset(f, 0, sizeof *f);
 }
+
+int fmu_is_fmi3(const char *so)
+{
+    void *lib = open_library(so);
+    int fmi3 = lib && find_symbol(lib, "fmi3InstantiateCoSimulation") != NULL;
+    if (lib) close_library(lib);
+    return fmi3;
+}
+
+int fmu_load3(Fmu3Functions *f, const char *so, char *err, size_t errlen)
+{
+    int ok = 1;
+    memset(f, 0, sizeof *f);
+    f->lib = open_library(so);
+    if (!f->lib) {
+        snprintf(err, errlen, "cannot load %s: %s", so, load_error());
+        return -1;
+    }
+#define SYM(field, type, name) f->field = (type *)symbol(f->lib, name, so, err, errlen, &ok)
+    SYM(instantiate, fmi3InstantiateCoSimulationTYPE, "fmi3InstantiateCoSimulation");
+    SYM(freeInstance, fmi3FreeInstanceTYPE, "fmi3FreeInstance");
+    SYM(enterInit, fmi3EnterInitializationModeTYPE, "fmi3EnterInitializationMode");
+    SYM(exitInit, fmi3ExitInitializationModeTYPE, "fmi3ExitInitializationMode");
+    SYM(terminate, fmi3TerminateTYPE, "fmi3Terminate");
+    SYM(doStep, fmi3DoStepTYPE, "fmi3DoStep");
+    SYM(getFloat64, fmi3GetFloat64TYPE, "fmi3GetFloat64");
+    SYM(setFloat64, fmi3SetFloat64TYPE, "fmi3SetFloat64");
+    SYM(setInt32, fmi3SetInt32TYPE, "fmi3SetInt32");
+    SYM(setBoolean, fmi3SetBooleanTYPE, "fmi3SetBoolean");
+#undef SYM
+    if (!ok) {
+        fmu_unload3(f);
+        return -1;
+    }
+    return 0;
+}
+
+void fmu_unload3(Fmu3Functions *f)
+{
+    if (f->lib) close_library(f->lib);
+    memset(f, 0, sizeof *f);
+}

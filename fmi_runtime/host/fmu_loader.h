@@ -11,6 +11,7 @@
 #include <stddef.h>
 
 #include "fmi2Functions.h"
+#include "fmi3FunctionTypes.h"
 
 /* The FMI functions a co-simulation master calls, from one loaded binary. */
 typedef struct {
@@ -38,5 +39,30 @@ int fmu_load(FmuFunctions *f, const char *so, char *err, size_t errlen);
 
 /* Close the library of a loaded binary (no-op if none); *f is zeroed. */
 void fmu_unload(FmuFunctions *f);
+
+/* The FMI 3.0 Co-Simulation functions the C host calls, from one loaded binary. */
+typedef struct {
+    void *lib;
+    fmi3InstantiateCoSimulationTYPE *instantiate;
+    fmi3FreeInstanceTYPE *freeInstance;
+    fmi3EnterInitializationModeTYPE *enterInit;
+    fmi3ExitInitializationModeTYPE *exitInit;
+    fmi3TerminateTYPE *terminate;
+    fmi3DoStepTYPE *doStep;
+    fmi3GetFloat64TYPE *getFloat64;
+    fmi3SetFloat64TYPE *setFloat64;
+    fmi3SetInt32TYPE *setInt32;
+    fmi3SetBooleanTYPE *setBoolean;
+} Fmu3Functions;
+
+/* Whether the binary `so` is an FMI 3.0 one (exports fmi3InstantiateCoSimulation); 0 also if
+ * it cannot be loaded. */
+int fmu_is_fmi3(const char *so);
+
+/* As fmu_load, for the FMI 3.0 functions of Fmu3Functions. */
+int fmu_load3(Fmu3Functions *f, const char *so, char *err, size_t errlen);
+
+/* As fmu_unload. */
+void fmu_unload3(Fmu3Functions *f);
 
 #endif /* FMU_LOADER_H */
