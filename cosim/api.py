@@ -170,6 +170,7 @@ def sweep(
     engine: str = "fmpy",
     jobs: int | None = None,
     executor: Any = None,
+    scheduler: str | None = None,
     fmu_dir: str | os.PathLike | None = None,
     progress: bool = False,
 ) -> Results:
@@ -193,7 +194,12 @@ def sweep(
     jobs : int, optional
         Worker processes (default: the machine's cores).
     executor : concurrent.futures.Executor, optional
-        Where the runs execute instead (e.g. a dask client's ``get_executor()``).
+        Where the runs execute instead (e.g. a dask client's ``get_executor()``; its
+        workers must see the FMU files at this machine's paths).
+    scheduler : str, optional
+        Run on dask.distributed, the FMUs and scenario files sent to the workers:
+        ``"local:N"`` (N local worker processes) or a scheduler's ``"tls://HOST:PORT"``
+        (the TLS files from dask's configuration, ``distributed.comm.tls``); docs/cluster.md.
     fmu_dir : path, optional
     progress : bool
 
@@ -219,8 +225,13 @@ def sweep(
         stop_time=stop_time,
         engine=engine,
     )
-    how = Execution(fmu_dir=fmu_dir, jobs=jobs, executor=executor, progress=progress)
-    data = execute(Plan("sweep", grid.configs()), out, how)
+    how = Execution(
+        fmu_dir=fmu_dir, jobs=jobs, executor=executor, progress=progress, scheduler=scheduler
+    )
+    try:
+        data = execute(Plan("sweep", grid.configs()), out, how)
+    finally:
+        how.close()
     return Results(data["rows"], data["failed"], data["info"])
 
 
@@ -234,12 +245,14 @@ def study(
     variants: Sequence[str] = (),
     engine: str = "fmpy",
     jobs: int | None = None,
+    scheduler: str | None = None,
     fmu_dir: str | os.PathLike | None = None,
     progress: bool = False,
 ) -> Results:
     """The sample-rate study of some scenarios: the controllers and variants
     (``qp+margin``, ``qp+detour`` ...) over Ts x d with the continuous-time references,
-    and its page ``out/study.md`` with figures (as ``cosim study --scenario``).
+    and its page ``out/study.md`` with figures (as ``cosim study --scenario``);
+    ``scheduler`` as in :func:`sweep`.
 
     Returns
     -------
@@ -259,8 +272,11 @@ def study(
         variants,
         engine,
     )
-    how = Execution(fmu_dir=fmu_dir, jobs=jobs, progress=progress)
-    data = execute(Plan("sweep", configs), out, how)
+    how = Execution(fmu_dir=fmu_dir, jobs=jobs, progress=progress, scheduler=scheduler)
+    try:
+        data = execute(Plan("sweep", configs), out, how)
+    finally:
+        how.close()
     write_sweep(out, data["rows"])
     write_report(out, data["rows"])
     return Results(data["rows"], data["failed"], data["info"])

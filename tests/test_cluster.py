@@ -165,11 +165,13 @@ def test_a_sweep_on_a_local_cluster_gives_the_rows_of_a_local_run(fmus, tmp_path
     try:
         remote = execute(Plan("sweep", configs[:3]), tmp_path / "dask", how)
         cluster = how._cluster
+        listening = _listening_here()
         more = execute(Plan("sweep", configs), tmp_path / "dask", how)  # the same cluster
         assert how._cluster is cluster
     finally:
         how.close()
     assert how._cluster is None and cluster._client is None
+    assert listening and all(ip == "127.0.0.1" for ip in listening)
     assert not remote["failed"] and remote["info"]["jobs"] == 2
     assert remote["info"]["scheduler"] == "local:2"
     assert more["info"]["cached"] == 3 and more["info"]["computed"] == 1
@@ -179,6 +181,15 @@ def test_a_sweep_on_a_local_cluster_gives_the_rows_of_a_local_run(fmus, tmp_path
     again = execute(Plan("sweep", configs), tmp_path / "dask", cached)
     assert again["info"]["cached"] == 4 and again["info"]["jobs"] is None
     assert cached._cluster.workers_used is None  # all cached: no cluster started
+
+
+def _listening_here() -> list[str]:
+    """The addresses this process and its children (a local cluster's) listen on."""
+    import psutil
+
+    me = psutil.Process()
+    conns = [c for q in (me, *me.children(recursive=True)) for c in q.net_connections("inet")]
+    return [c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN]
 
 
 # -- a real scheduler and two workers -----------------------------------------------------
@@ -199,6 +210,19 @@ def _stop(procs: list[subprocess.Popen]) -> None:
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait(5)
+
+
+def _listening(procs: list[subprocess.Popen]) -> list[str]:
+    """The addresses the processes (and their children) listen on."""
+    import psutil
+
+    out = []
+    for p in procs:
+        parent = psutil.Process(p.pid)
+        for q in [parent, *parent.children(recursive=True)]:
+            conns = q.net_connections("inet")
+            out += [c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN]
+    return out
 
 
 def _certificates(folder: Path) -> dict[str, Path]:
@@ -287,6 +311,8 @@ def dask_cluster(request, tmp_path):
                 "--port",
                 "0",
                 "--no-dashboard",
+                "--dashboard-address",  # its HTTP routes: else 0.0.0.0:8787
+                "127.0.0.1:0",
                 "--protocol",
                 request.param,
                 "--scheduler-file",
@@ -320,6 +346,8 @@ def dask_cluster(request, tmp_path):
                         "--host",
                         "127.0.0.1",
                         "--no-dashboard",
+                        "--dashboard-address",  # its HTTP routes: else 0.0.0.0
+                        "127.0.0.1:0",
                         "--name",
                         f"w{i}",
                         "--local-directory",
@@ -331,6 +359,7 @@ def dask_cluster(request, tmp_path):
             )
         with distributed.Client(address, security=security, timeout=60) as client:
             client.wait_for_workers(2, timeout=60)
+        assert _listening(procs) and all(ip == "127.0.0.1" for ip in _listening(procs))
         yield address, options
     finally:
         _stop(procs)

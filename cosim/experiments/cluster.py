@@ -136,6 +136,17 @@ def _host(rest: str) -> str:
     return rest.split(":", 1)[0]
 
 
+def require_distributed() -> None:
+    """ValueError naming the extra to install if dask.distributed is missing."""
+    from importlib.util import find_spec
+
+    if find_spec("distributed") is None:
+        raise ValueError(
+            "--scheduler needs dask.distributed: pip install 'safecosim[cluster]' (on the "
+            "workers too)"
+        )
+
+
 class ClusterExecutor(Executor):
     """A ``concurrent.futures.Executor`` on a dask.distributed cluster, started (local:N)
     or connected to at the first task or ``max_workers``, closed by ``shutdown``."""
@@ -147,6 +158,7 @@ class ClusterExecutor(Executor):
         self._client: Any = None
         self._executor: Executor | None = None
         self._workers: int | None = None
+        require_distributed()
         if self.scheduler.tls:
             self.tls.security()  # the credentials are checked before anything runs
 
