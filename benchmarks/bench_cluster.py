@@ -9,7 +9,8 @@ whole plan through the study pipeline with an empty cache (``cosim.experiments.p
 (``--jobs 2``) runs the same plan. The settings take turns within each repetition, so a
 machine's changing load falls on all of them alike. Prints the medians, the runs per second,
 the median time of one run inside its worker (it grows when the cores are shared) and the
-ratio of 1 worker to 2 (the speed-up; at most the number of free cores).
+ratio of 1 worker to 2 (the speed-up; at most the number of free cores: the load average is
+printed at the start and the end).
 Run: ``.venv/bin/python benchmarks/bench_cluster.py [REPETITIONS] [--engine native]``
 (default 5 repetitions).
 """
@@ -64,7 +65,10 @@ def main() -> None:
     args = parser.parse_args()
     the_plan = plan(args.engine)
     n = len(the_plan.configs)
-    print(f"{n} runs per repetition, engine {args.engine}, {os.cpu_count()} cores")
+    print(
+        f"{n} runs per repetition, engine {args.engine}, {os.cpu_count()} cores, load average "
+        f"{os.getloadavg()[0]:.1f} at the start"
+    )
     settings = {
         "local:1 (1 dask worker)": Execution(FMU_DIR, scheduler="local:1", progress=False),
         "local:2 (2 dask workers)": Execution(FMU_DIR, scheduler="local:2", progress=False),
@@ -91,6 +95,7 @@ def main() -> None:
             f"{n / medians[name]:5.1f} runs/s, run time per run "
             f"{statistics.median(busy[name]) / n:.3f} s"
         )
+    print(f"load average {os.getloadavg()[0]:.1f} at the end (other processes share the cores)")
     one, two = medians["local:1 (1 dask worker)"], medians["local:2 (2 dask workers)"]
     print(f"ratio 1 worker / 2 workers: {one / two:.2f}")
     pool = medians["process pool, --jobs 2"]

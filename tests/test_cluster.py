@@ -123,18 +123,25 @@ def test_the_shipped_runner_gives_the_local_row_from_bytes_alone(fmus, tmp_path)
     from cosim.fmus import default_fmus
 
     local = default_fmus(FMU_DIR)
+    copies = tmp_path / "fmus"
+    copies.mkdir()
+    copied = {k: shutil.copy(v, copies) for k, v in local.items()}
     scenario = tmp_path / "mine.toml"
     scenario.write_text((ROOT / "cosim" / "scenarios" / "example2.toml").read_text())
     configs = [
         RunConfig.of("example1", controller="qp", Ts=0.02, stop_time=1.0),
         RunConfig.of(str(scenario), controller="pmn", Ts=0.01, stop_time=1.0),
     ]
-    runner = pickle.loads(pickle.dumps(ShippedRunner.of(local, configs)))
+    shipped = pickle.dumps(ShippedRunner.of(copied, configs))
+    assert len(shipped) > sum(p.stat().st_size for p in local.values())
+    expected = [bound_runner(local)(c) for c in configs]
+    shutil.rmtree(copies)  # the runner needs none of the files it was made from
+    scenario.unlink()
+    runner = pickle.loads(shipped)
     assert set(runner.digests) == {"controller", "plant", str(scenario)}
-    assert len(pickle.dumps(runner)) > sum(p.stat().st_size for p in local.values())
     rows = [runner(c) for c in configs]
     assert rows[1]["scenario"] == str(scenario)
-    assert same_rows(rows, [bound_runner(local)(c) for c in configs])
+    assert same_rows(rows, expected)
 
 
 def test_a_run_timeout_also_stops_a_run_outside_the_main_thread():
