@@ -112,8 +112,8 @@ def test_shapes_checked():
 
 
 # -- parking: final_theta, parked, t_park, reached ----------------------------------------
-def _parking_run(rho, theta, t=None):
-    t, states, u = run(rho, np.zeros(len(rho)), t=t)
+def _parking_run(rho, theta, t=None, v=None, omega=None):
+    t, states, u = run(rho, np.zeros(len(rho)), v=v, omega=omega, t=t)
     states[:, 2] = theta
     return t, states, u
 
@@ -125,7 +125,7 @@ def test_wrap_angle_is_half_open_at_minus_pi():
     assert values == pytest.approx([0.0, np.pi, np.pi, np.pi, 0.5, -0.5])
 
 
-def test_parked_needs_position_and_heading():
+def test_parked_needs_position_and_heading_over_the_last_second():
     from cosim.experiments.metrics import THETA_PARKED
 
     t = np.linspace(0.0, 4.0, 5)
@@ -142,41 +142,94 @@ def test_parked_needs_position_and_heading():
     far = summarize(*_parking_run(np.full(5, 2e-3), np.zeros(5), t), np.ones(5))
     assert not far["reached"] and not far["parked"] and far["t_park"] is None
     custom = summarize(*_parking_run(rho, np.full(5, 0.3), t), np.ones(5), theta_parked=0.5)
-    assert custom["parked"] and custom["t_park"] == 2.0
+    assert custom["parked"] and custom["t_park"] == 2.0 and custom["park_theta"] == 0.5
+    # the pose reached only at the last sample is not parked: the window is one second
+    late = summarize(*_parking_run(rho, [1.0, 1.0, 1.0, 1.0, 0.0], t), np.ones(5))
+    assert late["reached"] and abs(late["final_theta"]) <= THETA_PARKED
+    assert not late["parked"] and late["t_park"] is None
+
+
+def test_parked_needs_rest_spinning_or_passing_through_is_not_parked():
+    from cosim.experiments.metrics import PARK_OMEGA, PARK_SPEED
+
+    t = np.linspace(0.0, 3.0, 31)
+    rho = np.full(31, 1e-6)
+    spinning = summarize(*_parking_run(rho, np.zeros(31), t, omega=np.full(31, 1.35)), rho)
+    assert spinning["reached"] and spinning["final_theta"] == 0.0 and not spinning["parked"]
+    moving = summarize(*_parking_run(rho, np.zeros(31), t, v=np.full(31, 0.05)), rho)
+    assert moving["reached"] and not moving["parked"]
+    edge = summarize(
+        *_parking_run(
+            rho, np.zeros(31), t, v=np.full(31, -PARK_SPEED), omega=np.full(31, PARK_OMEGA)
+        ),
+        rho,
+    )
+    assert edge["parked"] and edge["t_park"] == 0.0
+    # the last second only: a spin that stopped 1.5 s before the end does not count
+    omega = np.where(t < 1.5, 1.0, 0.0)
+    stopped = summarize(*_parking_run(rho, np.zeros(31), t, omega=omega), rho)
+    assert stopped["parked"] and stopped["t_park"] == pytest.approx(1.5)
+
+
+def test_every_summary_records_the_parking_rule():
+    from cosim.experiments import metrics as m
+
+    t, states, u = _parking_run(np.full(3, 1.0), np.zeros(3))
+    s = summarize(t, states, u, np.ones(3))
+    assert {k: s[k] for k in m.parking_rule()} == {
+        "park_window": m.PARK_WINDOW,
+        "park_rho": m.PARK_RHO,
+        "park_theta": m.THETA_PARKED,
+        "park_v": m.PARK_SPEED,
+        "park_omega": m.PARK_OMEGA,
+    }
+    assert (m.PARK_WINDOW, m.PARK_RHO, m.THETA_PARKED) == (1.0, 1e-3, 0.1)
+    assert (m.PARK_SPEED, m.PARK_OMEGA) == (1e-2, 1e-2)
 
 
 def test_t_park_is_from_the_last_entry_into_the_parked_set():
     from cosim.experiments.metrics import park_time
 
     t = np.arange(6.0)
+
+    def states(rho, theta=0.0):
+        out = np.zeros((len(t), 5))
+        out[:, 0], out[:, 2] = rho, theta
+        return out
+
     rho = np.array([5e-4, 5e-4, 0.2, 5e-4, 5e-4, 5e-4])  # parked, left, parked again
-    assert park_time(t, rho, np.zeros(6)) == 3.0
-    assert park_time(t, np.full(6, 5e-4), np.zeros(6)) == 0.0
-    assert park_time(t, np.full(6, 5e-4), np.full(6, 0.5)) is None
-    assert park_time([], [], []) is None
+    assert park_time(t, states(rho)) == 3.0
+    assert park_time(t, states(np.full(6, 5e-4))) == 0.0
+    assert park_time(t, states(np.full(6, 5e-4), 0.5)) is None
+    assert park_time(t, states(rho), window=2.5) is None  # entered 2 s before the end
+    assert park_time([], np.zeros((0, 5))) is None
 
 
 @given(
     rho=st.lists(st.floats(0.0, 2e-3), min_size=2, max_size=30),
     theta=st.lists(st.floats(-20.0, 20.0), min_size=30, max_size=30),
+    omega=st.lists(st.floats(-0.05, 0.05), min_size=30, max_size=30),
 )
 @settings(max_examples=200, deadline=None)
-def test_parking_metrics_agree_with_their_definitions(rho, theta):
-    from cosim.experiments.metrics import RHO_CONVERGED, THETA_PARKED
+def test_parking_metrics_agree_with_their_definitions(rho, theta, omega):
+    from cosim.experiments.metrics import PARK_OMEGA, PARK_RHO, RHO_CONVERGED, THETA_PARKED
 
     n = len(rho)
-    theta = np.asarray(theta[:n])
-    t = np.linspace(0.0, 1.0, n)
-    s = summarize(*_parking_run(np.asarray(rho), theta, t), np.ones(n))
+    theta, omega = np.asarray(theta[:n]), np.asarray(omega[:n])
+    t = np.linspace(0.0, 3.0, n)
+    s = summarize(*_parking_run(np.asarray(rho), theta, t, omega=omega), np.ones(n))
     assert -np.pi < s["final_theta"] <= np.pi
     assert np.isclose(np.cos(s["final_theta"]), np.cos(theta[-1]))
     assert np.isclose(np.sin(s["final_theta"]), np.sin(theta[-1]), atol=1e-9)
     assert s["reached"] == s["converged"] == (rho[-1] < RHO_CONVERGED)
-    assert s["parked"] == (s["reached"] and abs(s["final_theta"]) <= THETA_PARKED)
+    wrapped = np.abs(np.angle(np.exp(1j * theta)))
+    ok = (np.asarray(rho) <= PARK_RHO) & (wrapped <= THETA_PARKED + 1e-12)
+    ok &= np.abs(omega) <= PARK_OMEGA
+    # parked: every sample from the last one at or before t_end - 1 s on is in the set
+    before = np.flatnonzero(t <= t[-1] - 1.0)
+    assert s["parked"] == bool(before.size and ok[before[-1] :].all())
     assert (s["t_park"] is not None) == s["parked"]
     if s["parked"]:
-        wrapped = np.abs(np.angle(np.exp(1j * theta)))
-        ok = (np.asarray(rho) < RHO_CONVERGED) & (wrapped <= THETA_PARKED + 1e-12)
         k = int(np.searchsorted(t, s["t_park"]))
         assert ok[k:].all() and (k == 0 or not ok[k - 1])
     json.dumps(s)

@@ -89,9 +89,9 @@ STARTS_STREAM = 1000
 FAR_OBSTACLE = {"center": (50.0, 0.0), "semi_axes": (1.0, 1.0), "angle_deg": 0.0}
 #: The controller parameters of every drawn scenario besides its obstacles.
 PARAMS = {"H_v": 1.0, "H_omega": 1.0}
-#: The continuous runs end where rho < REST_RHO (100 times below the parking threshold)
-#: and hold the state (``reference.simulate_reference``, ``rest_rho``).
-REST_RHO = 1e-5
+#: The continuous runs end where the closed loop is pure braking for good and take the
+#: closed-form tail from there (``reference.simulate_reference``, ``rest``).
+REST = True
 #: The paper's QP: the baseline of every group.
 BASELINE = "qp"
 #: Keep every DECIMATE-th point of the example's 1 ms paths in the stored data.
@@ -356,9 +356,7 @@ def benchmark_configs(
         for v in chosen:
             if continuous_variant(v):
                 out.append(
-                    RunConfig.of(
-                        sc, **variant_settings(v), Ts=0.0, stop_time=stop_time, rest_rho=REST_RHO
-                    )
+                    RunConfig.of(sc, **variant_settings(v), Ts=0.0, stop_time=stop_time, rest=REST)
                 )
         for ts in Ts:
             for d in delays:
@@ -548,7 +546,7 @@ def run_benchmark(
     return data
 
 
-def thresholds() -> dict[str, float]:
+def thresholds() -> dict[str, Any]:
     """The metrics' thresholds the page states (``cosim.experiments.metrics``)."""
     from cosim.experiments import metrics as m
 
@@ -560,7 +558,8 @@ def thresholds() -> dict[str, float]:
         "rho_stuck": m.RHO_STUCK,
         "diverge_factor": m.DIVERGE_FACTOR,
         "diverge_speed": m.DIVERGE_SPEED,
-        "rest_rho": REST_RHO,
+        **m.parking_rule(),
+        "rest": REST,
     }
 
 

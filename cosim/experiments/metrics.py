@@ -27,12 +27,17 @@ Thresholds (module constants, all overridable by keyword):
   stabilizing controller that ends more than twice as far from the goal as it started has
   failed, whatever its min h: such a run (Example 2 with limits at Ts = 100 ms, d = 1:
   rho 6.8 m -> 19 m, min h 17) is not "the safest" cell of a map.
-- ``THETA_PARKED = 0.1`` rad: a run is ``parked`` if it ends at the goal pose, rho <
-  ``RHO_CONVERGED`` and |theta| <= ``THETA_PARKED`` at the last sample (theta wrapped to
-  (-pi, pi], ``final_theta``); ``reached`` is ``converged`` (rho < ``RHO_CONVERGED`` at the
-  end, whatever the heading); ``t_park`` is the first sample time from which rho <
-  ``RHO_CONVERGED`` and |theta| <= ``THETA_PARKED`` hold at every sample to the end (a
-  sample time, not interpolated; None if the run does not end parked).
+- The parking rule (``PARK_WINDOW = 1`` s, ``PARK_RHO = 1e-3`` m, ``THETA_PARKED = 0.1``
+  rad, ``PARK_SPEED = 1e-2`` m/s, ``PARK_OMEGA = 1e-2`` rad/s, defined here once and
+  recorded in every summary as ``park_window``, ``park_rho``, ``park_theta``, ``park_v``
+  and ``park_omega``): a run is ``parked`` if at every sample of its last ``PARK_WINDOW``
+  seconds rho <= ``PARK_RHO``, |theta| <= ``THETA_PARKED`` (theta wrapped to (-pi, pi]),
+  |v| <= ``PARK_SPEED`` and |omega| <= ``PARK_OMEGA``: at the goal pose and at rest, not
+  passing through it or spinning on it. A run shorter than the window is not parked.
+  ``t_park`` is the first sample time from which the four conditions hold at every sample
+  to the end (a sample time, not interpolated; None if the run is not parked);
+  ``reached`` is ``converged`` (rho < ``RHO_CONVERGED`` at the last sample, whatever the
+  heading and the speeds); ``final_theta`` is the last heading, wrapped.
 """
 
 from __future__ import annotations
@@ -54,6 +59,10 @@ STUCK_PROGRESS = 2e-2
 DIVERGE_FACTOR = 2.0
 DIVERGE_SPEED = 100.0
 THETA_PARKED = 0.1
+PARK_WINDOW = 1.0
+PARK_RHO = RHO_CONVERGED
+PARK_SPEED = 1e-2
+PARK_OMEGA = 1e-2
 
 SUMMARY_KEYS = (
     "min_h",
@@ -75,7 +84,24 @@ SUMMARY_KEYS = (
     "parked",
     "t_park",
     "reached",
+    "park_window",
+    "park_rho",
+    "park_theta",
+    "park_v",
+    "park_omega",
 )
+
+
+def parking_rule() -> dict[str, float]:
+    """The parking rule's thresholds as every summary records them (module docstring):
+    window (s), rho (m), |theta| (rad), |v| (m/s), |omega| (rad/s)."""
+    return {
+        "park_window": PARK_WINDOW,
+        "park_rho": PARK_RHO,
+        "park_theta": THETA_PARKED,
+        "park_v": PARK_SPEED,
+        "park_omega": PARK_OMEGA,
+    }
 
 
 def wrap_angle(angle: ArrayLike) -> np.ndarray:
@@ -86,21 +112,27 @@ def wrap_angle(angle: ArrayLike) -> np.ndarray:
 
 def park_time(
     t: ArrayLike,
-    rho: ArrayLike,
-    theta: ArrayLike,
+    states: ArrayLike,
     *,
-    rho_converged: float = RHO_CONVERGED,
+    window: float = PARK_WINDOW,
+    rho_parked: float = PARK_RHO,
     theta_parked: float = THETA_PARKED,
+    speed_parked: float = PARK_SPEED,
+    omega_parked: float = PARK_OMEGA,
 ) -> float | None:
-    """First sample time from which rho < ``rho_converged`` and |theta| <= ``theta_parked``
-    (theta wrapped to (-pi, pi]) hold at every sample to the end; None if they do not hold
-    at the last sample.
+    """The parking rule (module docstring): the first sample time from which rho <=
+    ``rho_parked``, |theta| <= ``theta_parked`` (theta wrapped to (-pi, pi]), |v| <=
+    ``speed_parked`` and |omega| <= ``omega_parked`` hold at every sample to the end, if
+    that time is at least ``window`` seconds before the last sample; else None (not
+    parked).
 
     Parameters
     ----------
-    t, rho, theta : array_like, shape (n,)
-        Increasing sample times (s), distance to the goal (m), heading (rad).
-    rho_converged, theta_parked : float
+    t : array_like, shape (n,)
+        Increasing sample times (s).
+    states : array_like, shape (n, 5)
+        (x, y, theta, v, omega) at the sample times.
+    window, rho_parked, theta_parked, speed_parked, omega_parked : float
         Thresholds (module docstring).
 
     Returns
@@ -108,13 +140,18 @@ def park_time(
     float or None
     """
     t = np.asarray(t, dtype=float)
-    ok = (np.asarray(rho, dtype=float) < rho_converged) & (
-        np.abs(wrap_angle(theta)) <= theta_parked
+    s = np.asarray(states, dtype=float).reshape(-1, 5)
+    ok = (
+        (np.hypot(s[:, 0], s[:, 1]) <= rho_parked)
+        & (np.abs(wrap_angle(s[:, 2])) <= theta_parked)
+        & (np.abs(s[:, 3]) <= speed_parked)
+        & (np.abs(s[:, 4]) <= omega_parked)
     )
     if t.size == 0 or not ok[-1]:
         return None
     bad = np.flatnonzero(~ok)
-    return float(t[0] if bad.size == 0 else t[bad[-1] + 1])
+    since = float(t[0] if bad.size == 0 else t[bad[-1] + 1])
+    return since if since <= t[-1] - window * (1.0 - 1e-9) else None
 
 
 def first_crossing(t: ArrayLike, g: ArrayLike, level: float = 0.0) -> float | None:
@@ -267,9 +304,10 @@ def summarize(
         ``t_rho_001`` (first rho < rho_settle, interpolated, or None), ``max_abs_u1``,
         ``max_abs_u2``, ``undesirable_equilibrium``, ``stuck`` (:func:`stuck`),
         ``initial_rho``, ``final_h``, ``final_v``, ``final_omega``, ``stop_time`` (the
-        last sample time), ``final_theta`` (wrapped to (-pi, pi]), ``parked`` (rho <
-        rho_converged and |final_theta| <= theta_parked at the end), ``t_park``
-        (:func:`park_time`) and ``reached`` (= ``converged``).
+        last sample time), ``final_theta`` (wrapped to (-pi, pi]), ``parked`` and
+        ``t_park`` (the parking rule, :func:`park_time`, with ``theta_parked``),
+        ``reached`` (= ``converged``) and the parking rule's thresholds
+        (:func:`parking_rule`).
     """
     t = np.asarray(t, dtype=float)
     states = np.asarray(states, dtype=float)
@@ -295,6 +333,7 @@ def summarize(
     at_rest = abs(v_end) < rest_speed and abs(omega_end) < rest_speed
     final_theta = float(wrap_angle(states[-1, 2]))
     converged = bool(final_rho < rho_converged)
+    t_park = park_time(t, states, theta_parked=theta_parked)
     return {
         "min_h": float(np.min(h)),
         "violated": t_violation is not None,
@@ -312,9 +351,8 @@ def summarize(
         "final_omega": omega_end,
         "stop_time": float(t[-1]),
         "final_theta": final_theta,
-        "parked": bool(converged and abs(final_theta) <= theta_parked),
-        "t_park": park_time(
-            t, rho, states[:, 2], rho_converged=rho_converged, theta_parked=theta_parked
-        ),
+        "parked": t_park is not None,
+        "t_park": t_park,
         "reached": converged,
+        **parking_rule() | {"park_theta": theta_parked},
     }

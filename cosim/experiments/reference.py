@@ -17,12 +17,19 @@ v = 2e-3 m/s) and the explicit method inches along at its stability limit. When 
 of its last ``STIFF_WINDOW`` accepted steps is below ``STIFF_STEP`` the run continues with
 Radau at the same tolerances (docs/examples.md, "Accuracy").
 
-At rest at the goal (optional, ``rest_rho``): below rho = ``rest_rho`` (100 times below
-the parking threshold of the metrics) the run is parked whatever follows, but the blend
-into braking (rho < 2 rho_min) makes the last stretch crawl for Radau too (a minute of
-wall time for the last microns in some random runs). With ``rest_rho`` set the
-integration ends at that event and the state is held from there to the stop time
-(``solver["t_rest"]``); the benchmarks use it, the examples and studies do not.
+At rest at the goal (optional, ``rest``): once rho + |v| / k_z <= rho_min, with the
+remedy's target at the goal and no input limit acting on the braking (k_z |v| <= u1_max,
+k_omega |omega| <= u2_max where set), the closed loop is pure braking u = (-k_z v,
+-k_omega omega) for good: the robot cannot travel further than |v| / k_z, so it never
+leaves the ball rho <= rho_min where the parking weight is 0 (docs/theory.md, section 4).
+From there the solution is known in closed form, v = v0 e^(-k_z s), omega = omega0
+e^(-k_omega s), theta = theta0 + omega0 (1 - e^(-k_omega s)) / k_omega, and (x, y) its
+integral (trapezoidal rule on a 0.1 ms grid). With ``rest`` the integration ends at that
+event and the tail is filled in (``solver["t_rest"]``): the crawl through the blend into
+braking costs the integrator minutes in some random runs, and the tail is exact. The run
+never ends on rho alone: a robot that still turns at the goal turns on in the tail (its
+heading settles where braking leaves it), so the metrics see it. The benchmarks use it,
+the examples and studies do not.
 
 Budgets: a run stops after ``max_wall`` seconds of wall-clock time or ``max_nfev``
 right-hand-side evaluations and returns what it has, marked ``complete = False``.
@@ -281,7 +288,7 @@ def simulate_reference(
     max_wall: float | None = MAX_WALL,
     max_nfev: int | None = MAX_NFEV,
     progress: bool = False,
-    rest_rho: float | None = None,
+    rest: bool = False,
 ) -> ReferenceResult:
     """Integrate the continuous closed loop of a scenario.
 
@@ -303,9 +310,10 @@ def simulate_reference(
         Budget of right-hand-side evaluations; None: unbounded.
     progress : bool
         A line on stderr every LOG_INTERVAL seconds (simulated time reached, evaluations).
-    rest_rho : float or None
-        End the integration where rho falls below it and hold the state to the stop time
-        (module docstring); None: integrate to the stop time.
+    rest : bool
+        End the integration where the closed loop is pure braking for good and fill in
+        the closed-form tail to the stop time (module docstring); False: integrate to
+        the stop time.
 
     Returns
     -------
@@ -342,11 +350,13 @@ def simulate_reference(
     rho_stiff.terminal = True
 
     def at_rest(t: float, s: np.ndarray) -> float:
-        return math.hypot(s[0], s[1]) - (rest_rho or 0.0)
+        if switches[-1][1].detour:
+            return 1.0
+        return rest_distance(params, s)
 
     at_rest.direction = -1
     at_rest.terminal = True
-    rest = [] if rest_rho is None else [at_rest]
+    resting = [at_rest] if rest else []
     t_rest = None
     grid = output_grid(scenario.stop_time, dt_out)
     t0, y0 = 0.0, np.asarray(scenario.initial_state, dtype=float)
@@ -363,7 +373,7 @@ def simulate_reference(
     # end a segment at the event of their guard, or at the end of the dwell time.
     while True:
         phase_method = methods[-1]
-        base = [h_zero, rho_settle] + ([rho_stiff] if phase_method == method else []) + rest
+        base = [h_zero, rho_settle] + ([rho_stiff] if phase_method == method else []) + resting
         t_end, guards = scenario.stop_time, []
         if supervisor is not None:
             dwell_end = switches[-1][1].since + DWELL
@@ -414,11 +424,11 @@ def simulate_reference(
         if watch.reason is not None:
             stopped = watch.reason
             break
-        if rest and sol.t_events[len(base) - 1].size:  # at rest at the goal: hold
+        if resting and sol.t_events[len(base) - 1].size:  # braking for good: the tail
             t_rest = float(sol.t_events[len(base) - 1][0])
-            held = grid[grid > t_rest]
-            ts.append(held)
-            ys.append(np.repeat(sol.y_events[len(base) - 1][0][:, None], held.size, axis=1))
+            tail_t = grid[grid > t_rest]
+            ts.append(tail_t)
+            ys.append(braking_tail(params, sol.y_events[len(base) - 1][0], tail_t - t_rest))
             break
         fired = [i for i in range(len(base), len(base) + len(guards)) if sol.t_events[i].size]
         if fired:  # a guard of the remedy: switch at its event
@@ -461,6 +471,35 @@ def simulate_reference(
         complete=stopped is None,
         stopped=stopped,
     )
+
+
+def rest_distance(params: Any, s: Sequence[float]) -> float:
+    """<= 0 where the closed loop is pure braking for good (module docstring): the largest
+    of (rho + |v| / k_z - rho_min) / rho_min and, for each input limit set, the braking
+    input's excess over it (k_z |v| - u1_max, k_omega |omega| - u2_max); continuous."""
+    rho = math.hypot(s[0], s[1])
+    out = (rho + abs(s[3]) / params.k_z - params.rho_min) / params.rho_min
+    if params.u1_max > 0.0:
+        out = max(out, params.k_z * abs(s[3]) - params.u1_max)
+    if params.u2_max > 0.0:
+        out = max(out, params.k_omega * abs(s[4]) - params.u2_max)
+    return out
+
+
+def braking_tail(params: Any, s0: Sequence[float], tau: np.ndarray) -> np.ndarray:
+    """The closed-loop state (5, n) at times ``tau`` >= 0 after s0 under pure braking
+    u = (-k_z v, -k_omega omega): v, omega, theta in closed form, (x, y) their integral by
+    the trapezoidal rule on a grid of at most 1e-4 s (module docstring)."""
+    x0, y0, th0, v0, w0 = (float(a) for a in s0)
+    kz, kw = params.k_z, params.k_omega
+    end = float(tau[-1]) if tau.size else 0.0
+    fine = np.union1d(np.linspace(0.0, end, max(2, math.ceil(end / 1e-4) + 1)), tau)
+    theta = th0 + w0 * (1.0 - np.exp(-kw * fine)) / kw
+    v = v0 * np.exp(-kz * fine)
+    x = x0 + scipy.integrate.cumulative_trapezoid(v * np.cos(theta), fine, initial=0.0)
+    y = y0 + scipy.integrate.cumulative_trapezoid(v * np.sin(theta), fine, initial=0.0)
+    at = np.searchsorted(fine, tau)
+    return np.vstack([x[at], y[at], theta[at], v[at], w0 * np.exp(-kw * fine[at])])
 
 
 def _guard_events(supervisor: Supervisor, switches: list[tuple[float, Target]]) -> list:

@@ -59,7 +59,7 @@ if TYPE_CHECKING:
     from concurrent.futures import ProcessPoolExecutor
 
 #: Bump when the metrics of a run change meaning (invalidates cached runs).
-CACHE_VERSION = 4
+CACHE_VERSION = 5
 #: Default runs per worker task: the native engine loads the FMUs once per task's process.
 BATCH_SIZE = {"fmpy": 1, "native": 8}
 #: Largest plant communication step (s), and the fewest plant steps per sample.
@@ -103,7 +103,7 @@ class RunConfig:
     stop_time: float | None = None
     engine: str = ENGINES[0]
     coupling: str = COUPLINGS[0]  # the master's coupling order (cosim.engine.master)
-    rest_rho: float | None = None  # continuous: hold the state once rho < rest_rho (reference)
+    rest: bool = False  # continuous: the closed-form braking tail at rest (reference)
     plant_steps: int | None = None  # plant steps per sample (None: plant_steps_per_sample)
 
     def __post_init__(self) -> None:
@@ -135,12 +135,12 @@ class RunConfig:
         scenario file is a new run), the FMU versions and CACHE_VERSION.
 
         A continuous-time reference is cached by content: the resolved scenario, its
-        rest radius and the version of the Python code it runs (``reference_version``),
+        rest option and the version of the Python code it runs (``reference_version``),
         whatever study, engine or coupling asked for it."""
         sc = asdict(self.scenario_object())
         sc.pop("source", None)
         if self.continuous:
-            text = json.dumps(["reference", sc, self.rest_rho, reference_version()], sort_keys=True)
+            text = json.dumps(["reference", sc, self.rest, reference_version()], sort_keys=True)
         else:
             text = json.dumps([asdict(self), sc, versions, CACHE_VERSION], sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
@@ -294,7 +294,7 @@ def run_one(
     if config.continuous:
         from cosim.experiments.reference import simulate_reference
 
-        ref = simulate_reference(sc, rest_rho=config.rest_rho)
+        ref = simulate_reference(sc, rest=config.rest)
         if not ref.complete:
             raise RunTimeout(ref.stopped)
         summary = ref.summary()

@@ -42,6 +42,42 @@ FRACTIONS = (("safe", "safe"), ("parked", "parked"), ("reached", "reached"), ("s
 
 
 # -- cells ------------------------------------------------------------------------------
+
+
+def _rest_text(th: dict[str, Any]) -> str:
+    """How a continuous run ends, as the data records it."""
+    if th.get("rest"):
+        return (
+            " A continuous run ends where the closed loop is pure braking for good (rho + "
+            "|v| / k_z <= rho_min, inside the blend into braking, docs/theory.md section 4) "
+            "and the rest of it is the closed-form braking tail; never on rho alone."
+        )
+    if "rest_rho" in th:
+        return (
+            f" A continuous run ends where rho < {th['rest_rho']:g} m (at rest at the goal, "
+            f"{th['rho_converged'] / th['rest_rho']:g} times below the parking threshold) and "
+            "its state is held to the stop time: the blend into braking near the goal makes "
+            "the last microns crawl for the integrator."
+        )
+    return ""
+
+
+def _parked_text(th: dict[str, Any]) -> str:
+    """The parking rule, as the data records it."""
+    if "park_window" in th:
+        return (
+            f"*parked*: at every sample of the last {th['park_window']:g} s rho <= "
+            f"{th['park_rho']:g} m, |theta| <= {th['park_theta']:g} rad (wrapped to (-pi, pi]), "
+            f"|v| <= {th['park_v']:g} m/s and |omega| <= {th['park_omega']:g} rad/s (at the goal "
+            "pose and at rest); *t_park*: the first time from which these hold to the end; "
+        )
+    return (
+        f"*parked*: reached and |theta| <= {th['theta_parked']:g} rad at the end (theta "
+        f"wrapped to (-pi, pi]); *t_park*: the first time from which rho < "
+        f"{th['rho_converged']:g} m and |theta| <= {th['theta_parked']:g} rad hold to the end; "
+    )
+
+
 def _obstacle_counts(data: dict[str, Any]) -> dict[str, int]:
     return {s["file"]: s["obstacles"] for s in data["scenarios"]}
 
@@ -187,23 +223,13 @@ def render(data: dict[str, Any]) -> str:
         + " with d = "
         + ", ".join(str(d) for d in info["delay_samples"])
         + f" samples of delay (the predictor only at d > 0); stop time {info['stop_time']:g} s, "
-        f"engine `{info['engine']}`."
-        + (
-            f" A continuous run ends where rho < {th['rest_rho']:g} m (at rest at the goal, "
-            f"{th['rho_converged'] / th['rest_rho']:g} times below the parking threshold) and "
-            "its state is held to the stop time: the blend into braking near the goal makes "
-            "the last microns crawl for the integrator."
-            if "rest_rho" in th
-            else ""
-        ),
+        f"engine `{info['engine']}`." + _rest_text(th),
         "- **Metrics** (`cosim.experiments.metrics`): *safe*: h > 0 at every point of the "
         "plant grid (the reference: no event h = 0) and not diverged (completed, final rho at "
         f"most {th['diverge_factor']:g} times the initial rho, final speeds at most "
         f"{th['diverge_speed']:g}); *reached*: rho < {th['rho_converged']:g} m at the end; "
-        f"*parked*: reached and |theta| <= {th['theta_parked']:g} rad at the end (theta "
-        f"wrapped to (-pi, pi]); *t_park*: the first time from which rho < "
-        f"{th['rho_converged']:g} m and |theta| <= {th['theta_parked']:g} rad hold to the end; "
-        f"*stuck*: over the last {th['stuck_window']:g} s the means of rho (and the CLF, where "
+        + _parked_text(th)
+        + f"*stuck*: over the last {th['stuck_window']:g} s the means of rho (and the CLF, where "
         f"recorded) over the first and last quarter differ by less than "
         f"{100 * th['stuck_progress']:g} % while rho >= {th['rho_stuck']:g} m. A run that "
         "failed (error or time-out) counts as neither safe nor parked.",
