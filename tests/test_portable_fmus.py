@@ -87,6 +87,42 @@ def test_a_plain_build_keeps_the_portable_binaries(portable):
     assert {key: path.read_bytes() for key, path in again.items()} == before
 
 
+def test_platforms_are_built_only_when_asked_for(portable, tmp_path, monkeypatch):
+    """A plain build never runs zig; a build asking for a platform the FMU lacks adds it,
+    one asking for fewer reuses the FMU (tests/c_host/discrete_damper.c, the small CS FMU)."""
+    from test_plant_fmu import damper_spec
+
+    from fmi_runtime.build import build_fmu
+
+    def no_zig(*args, **kwargs):
+        raise AssertionError("a plain build ran zig")
+
+    with monkeypatch.context() as m:
+        m.setattr(cross, "zig_cc", no_zig)
+        plain = build_fmu(damper_spec(), tmp_path)
+    assert set(_binaries(plain)) == {"linux64"}
+    assert set(_binaries(build_fmu(damper_spec(), tmp_path, platforms=["win64"]))) == {
+        "linux64",
+        "win64",
+    }
+    both = build_fmu(damper_spec(), tmp_path, platforms=["aarch64-linux", "win64"]).read_bytes()
+    assert set(_binaries(plain)) == {"linux64", "win64", "aarch64-linux"}
+    monkeypatch.setattr(cross, "zig_cc", no_zig)
+    for platforms in ((), ["win64"], ["aarch64-linux"]):
+        assert build_fmu(damper_spec(), tmp_path, platforms=platforms).read_bytes() == both
+    with pytest.raises(ValueError, match="unknown platform win32: choose from win64"):
+        build_fmu(damper_spec(), tmp_path, platforms=["win32"])
+
+
+def test_cosim_build_refuses_an_unknown_platform_naming_the_known_ones(tmp_path, capsys):
+    from cosim.cli import main
+
+    assert main(["build", "--platforms", "win64,win32", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "cosim build: error: unknown platform win32: choose from win64, darwin64" in err
+    assert not list(tmp_path.iterdir())  # nothing built
+
+
 # -- export tables -----------------------------------------------------------------------------
 
 
@@ -137,6 +173,14 @@ def _promised(md) -> set[str]:
     return set(functions["common"]).union(
         *(functions[name] for name, declared in interfaces.items() if declared is not None)
     )
+
+
+def _imports(path: Path) -> dict[str, set[str]]:
+    """``{library: imported names}`` of an ELF shared library (symbol versions dropped)."""
+    lief = pytest.importorskip("lief", reason="lief reads the export tables (pip install lief)")
+    lief.logging.disable()
+    elf = lief.ELF.parse(str(path))
+    return {"": {s.name.split("@")[0] for s in elf.imported_symbols}}
 
 
 def _exports(path: Path) -> dict[str, set[str]]:
@@ -347,3 +391,61 @@ def test_closed_loop_on_another_platform_agrees_with_linux(portable, c_host, emu
             assert np.hypot(rows[-1, 1], rows[-1, 2]) < 1e-5  # and parked at the goal
     # the FMI 3 controller's binary gives the FMI 2 one's loop on the same platform, bit for bit
     np.testing.assert_array_equal(*runs.values())
+
+
+#: The functions of tests/c_host/libm_probe.c, in the order of its columns.
+PROBED = (
+    "sin",
+    "cos",
+    "atan2",
+    "hypot",
+    "acos",
+    "log",
+    "sqrt",
+    "exp",
+    "pow",
+    "fmod",
+    "fmin",
+    "fmax",
+)
+#: What the FMUs import from the C library besides math (and gcc's sincos: sin and cos).
+NOT_MATH = {"__cxa_finalize", "calloc", "free", "malloc", "memcpy", "memset", "sincos"}
+NOT_MATH |= {"strcmp", "strcpy", "strlen", "strncmp", "vsnprintf"}
+
+
+def _probe(command: list[str], env) -> np.ndarray:
+    done = subprocess.run(command, capture_output=True, text=True, env=env, check=True)
+    rows = [line.split() for line in done.stdout.strip().splitlines()]
+    return np.array([[int(v, 16) for v in row] for row in rows], dtype=np.uint64)
+
+
+def test_the_platforms_differ_in_the_math_functions_last_bit_only(
+    portable, emulated, tmp_path, c_host
+):
+    """The source of the closed loops' differences: on 20,000 arguments each, every math
+    function the FMUs import returns the Linux result or one a unit in the last place away
+    (measured, share of arguments that differ: wine: sin 3 %, cos 3 %, atan2 18 %, hypot 13 %,
+    acos 8 %, exp 9 %, log and pow < 0.1 %; aarch64 glibc: hypot 12 %, nothing else); sqrt,
+    fmod, fmin and fmax are exact everywhere."""
+    platform, _, env = emulated
+    source = Path(__file__).parent / "c_host" / "libm_probe.c"
+    with zipfile.ZipFile(portable["SafetyController"]) as zf:
+        zf.extractall(tmp_path / "fmu")
+    imported = set()
+    for binary in (tmp_path / "fmu" / "binaries" / "linux64").glob("*.so"):
+        imported |= set().union(*_imports(binary).values())
+    assert imported - NOT_MATH <= set(PROBED)
+    target = EMULATED[platform][0]
+    exe = tmp_path / ("probe.exe" if "windows" in target else "probe")
+    libs = [] if "windows" in target else ["-lm"]
+    cross.zig_cc(target, ["-o", str(exe), str(source), *libs])
+    linux_exe = tmp_path / "probe-gcc"
+    subprocess.run(["gcc", "-O2", "-o", str(linux_exe), str(source), "-lm"], check=True)
+    prefix, _ = emulator(target, WINE_PREFIX)
+    here, there = _probe([str(linux_exe)], None), _probe([*prefix, str(exe)], env)
+    assert here.shape == there.shape == (20000, len(PROBED))
+    assert np.array_equal(here >> np.uint64(63), there >> np.uint64(63))  # the same signs
+    ulps = np.where(here > there, here - there, there - here)  # so: the distance in ulps
+    assert ulps.max() <= 1, dict(zip(PROBED, ulps.max(axis=0), strict=True))
+    exact = [PROBED.index(n) for n in ("sqrt", "fmod", "fmin", "fmax")]
+    assert not ulps[:, exact].any()
