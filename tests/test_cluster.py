@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import re
 import shutil
 import signal
 import subprocess
@@ -197,6 +198,50 @@ def _listening_here() -> list[str]:
     me = psutil.Process()
     conns = [c for q in (me, *me.children(recursive=True)) for c in q.net_connections("inet")]
     return [c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN]
+
+
+def _group(pgid: int) -> list[str]:
+    """The processes left in a process group."""
+    return subprocess.run(["pgrep", "-g", str(pgid)], capture_output=True, text=True).stdout.split()
+
+
+def test_sigint_stops_a_sweep_on_a_local_cluster_and_the_rerun_resumes(fmus, tmp_path):
+    out = tmp_path / "sweep"
+    command = [str(COSIM), "sweep", "--scenario", "example1", "--controller", "qp", "nominal"]
+    command += ["pmn", "--ts", "0.002", "0.005", "--stop-time", "2"]
+    command += ["--fmu-dir", str(FMU_DIR), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*command, "--scheduler", "local:2"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+    try:
+        deadline = time.monotonic() + 60.0
+        while not list((out / "cache").glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the sweep ended before it could be interrupted"
+        os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C: to the workers too
+        _, err = proc.communicate(timeout=30.0)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    err = err.decode()
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert err.strip().splitlines()[-1] == "cosim sweep: interrupted"
+    deadline = time.monotonic() + 10.0  # multiprocessing's resource tracker ends last
+    while _group(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _group(proc.pid), "the local cluster's processes outlived the command"
+    # the same cache, whatever executes the runs: resumed by the local pool
+    rerun = subprocess.run(
+        [*command, "--jobs", "2"], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert rerun.returncode == 0, rerun.stderr
+    assert re.search(r"6 runs \(([1-5]) cached\)", rerun.stdout), rerun.stdout
 
 
 # -- a real scheduler and two workers -----------------------------------------------------

@@ -34,8 +34,9 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import Executor, Future
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,8 +46,10 @@ if TYPE_CHECKING:
 
 #: Hosts whose scheduler may be reached without TLS (this machine).
 LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
-#: Seconds to wait for a remote scheduler to answer.
+#: Seconds to wait for a remote scheduler to answer, and for the client and a local
+#: cluster to close.
 CONNECT_TIMEOUT = 30.0
+CLOSE_TIMEOUT = 10.0
 
 
 class DigestError(ValueError):
@@ -136,6 +139,40 @@ def _host(rest: str) -> str:
     return rest.split(":", 1)[0]
 
 
+@contextmanager
+def _interrupt_ignored() -> Iterator[None]:
+    """SIGINT ignored meanwhile (in the main thread; processes started now inherit it)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def _quiet(cancelling: bool) -> Iterator[None]:
+    """When cancelling runs in flight (Ctrl-C), the errors of results arriving as the
+    connections close are not logged (``tornado.application``, ``distributed``)."""
+    import logging
+
+    loggers = [logging.getLogger(n) for n in ("tornado.application", "distributed")]
+    levels = [lg.level for lg in loggers]
+    if cancelling:
+        for lg in loggers:
+            lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+
+
 def require_distributed() -> None:
     """ValueError naming the extra to install if dask.distributed is missing."""
     from importlib.util import find_spec
@@ -166,23 +203,26 @@ class ClusterExecutor(Executor):
         if self._executor is not None:
             return self._executor
         import atexit
+        import logging
 
         import distributed
 
         atexit.register(self.shutdown)  # unless shut down before (idempotent)
 
         if self.scheduler.local:
-            self._cluster = distributed.LocalCluster(
-                n_workers=self.scheduler.workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                scheduler_port=0,
-                dashboard_address=None,
-                worker_dashboard_address=None,
-                # no dashboard; the scheduler's HTTP routes (health, metrics) on a free port
-                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-            )
+            with _interrupt_ignored():  # the workers inherit it: Ctrl-C is this process's
+                self._cluster = distributed.LocalCluster(
+                    n_workers=self.scheduler.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    scheduler_port=0,
+                    dashboard_address=None,
+                    worker_dashboard_address=None,
+                    # no dashboard; the scheduler's HTTP routes (health, metrics) on a free port
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                    silence_logs=logging.ERROR,  # not the cancelled tasks of a Ctrl-C
+                )
             self._client = distributed.Client(self._cluster, set_as_default=False)
         else:
             security = self.tls.security() if self.scheduler.tls else None
@@ -215,13 +255,15 @@ class ClusterExecutor(Executor):
         import atexit
 
         atexit.unregister(self.shutdown)
-        if self._executor is not None:
-            self._executor.shutdown(wait=wait and not cancel_futures)
-        if self._client is not None:
-            self._client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        executor, client, cluster = self._executor, self._client, self._cluster
         self._executor = self._client = self._cluster = None
+        with _quiet(not wait or cancel_futures):
+            if executor is not None:
+                executor.shutdown(wait=wait and not cancel_futures)
+            if client is not None:
+                client.close(timeout=CLOSE_TIMEOUT)
+            if cluster is not None:
+                cluster.close(timeout=CLOSE_TIMEOUT)
 
 
 # -- what the workers receive -------------------------------------------------------------

@@ -220,18 +220,22 @@ def execute(plan: Plan, out_dir: str | os.PathLike, how: Execution | None = None
             f.write(json.dumps(row) + "\n")
             kept[i] = row if plan.keep is None else {k: row.get(k) for k in plan.keep}
 
-        result = run_sweep(
-            configs,
-            cache,
-            executor=cluster or how.executor,
-            jobs=how.jobs,
-            progress=how.progress,
-            versions=versions,
-            run=run,
-            batch_size=batch,
-            sink=sink,
-            run_timeout=how.run_timeout,
-        )
+        try:
+            result = run_sweep(
+                configs,
+                cache,
+                executor=cluster or how.executor,
+                jobs=how.jobs,
+                progress=how.progress,
+                versions=versions,
+                run=run,
+                batch_size=batch,
+                sink=sink,
+                run_timeout=how.run_timeout,
+            )
+        except BaseException:  # Ctrl-C above all: the cluster's runs in flight are dropped
+            how.close()
+            raise
     workers = cluster.workers_used if cluster is not None else None
     rows = [kept[i] for i in sorted(kept)]
     computed = len(rows) - result.cached
