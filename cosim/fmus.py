@@ -31,6 +31,10 @@ MODELS: dict[str, tuple[Callable[[], ModelSpec], Path]] = {
 #: The FMI 3.0 builds, in the subfolder ``fmi3`` of the FMU directory and of the model's
 #: generated folder: model identifier -> (ModelSpec factory, generated folder).
 FMI3_MODELS: dict[str, tuple[Callable[[], ModelSpec], Path]] = {
+    **{
+        name: (partial(plants.plant_spec_fmi3, name), plants.GENERATED_DIR / name / "fmi3")
+        for name in plants.PLANT_FILES
+    },
     CONTROLLER_FMU: (controller_fmu.controller_spec_fmi3, controller_fmu.GENERATED_DIR / "fmi3"),
 }
 #: Key prefix of the FMI 3 builds in :func:`build_all` and subfolder of the FMU directory.

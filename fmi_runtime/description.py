@@ -160,8 +160,8 @@ class ModelSpec:
         Value of the ``generationTool`` attribute.
     fmi_version
         2 (FMI 2.0: Co-Simulation, and Model Exchange if ``model_exchange``) or 3 (FMI 3.0
-        Co-Simulation through the API layer ``fmi3Functions.c``; ``model_exchange`` is
-        ignored).
+        through the API layer ``fmi3Functions.c``: Co-Simulation, and Model Exchange if
+        ``model_exchange``).
     """
 
     model_identifier: str
@@ -407,7 +407,8 @@ def _fmi3_unknown(element: str, refs: dict[str, int], v: Variable, deps) -> str:
 
 
 def render_model_description_fmi3(spec: ModelSpec, token: str) -> str:
-    """The FMI 3.0 ``modelDescription.xml`` of ``spec`` (Co-Simulation, FMI 3.0 section 2.4).
+    """The FMI 3.0 ``modelDescription.xml`` of ``spec`` (Co-Simulation, and Model Exchange if
+    ``spec.model_exchange``; FMI 3.0 section 2.4).
 
     The same variables as FMI 2.0, typed ``Float64``, ``Int32`` and ``Boolean``, with the
     value references of :meth:`ModelSpec.fmi3_value_references` and the independent
@@ -428,6 +429,14 @@ def render_model_description_fmi3(spec: ModelSpec, token: str) -> str:
         f"  description={quoteattr(spec.description)}",
         f"  generationTool={quoteattr(spec.generation_tool)}",
         '  variableNamingConvention="flat">',
+        *(
+            [
+                f'  <ModelExchange modelIdentifier="{spec.model_identifier}" '
+                'canGetAndSetFMUState="true" canSerializeFMUState="true"/>'
+            ]
+            if spec.model_exchange
+            else []
+        ),
         f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
         'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" '
         'canSerializeFMUState="true" hasEventMode="false" providesIntermediateUpdate="false"/>',

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 from fmi_runtime.build import build_fmu
@@ -28,6 +29,12 @@ def start_parameter(state: str) -> str:
 def plant_spec(name: str) -> ModelSpec:
     """The :class:`~fmi_runtime.ModelSpec` of plant ``name``."""
     return model_spec(load(PLANT_FILES[name]))
+
+
+def plant_spec_fmi3(name: str) -> ModelSpec:
+    """Plant ``name`` as an FMI 3.0 FMU, Co-Simulation and Model Exchange: the same
+    ``model.c`` and variables as :func:`plant_spec`, through the runtime's FMI 3 API layer."""
+    return replace(plant_spec(name), fmi_version=3)
 
 
 def build_plants(out_dir: str | os.PathLike | None = None, force: bool = False) -> dict[str, Path]:

@@ -47,6 +47,13 @@ FOLDERS = {
     3: {"x86_64-linux", "x86_64-windows", "x86_64-darwin", "aarch64-darwin", "aarch64-linux"},
 }
 _C_CODE = Path(fmpy.__file__).parent / "c-code"
+#: The (plant, controller) pairs of the co-simulations: FMI 2, FMI 2 plant with the FMI 3
+#: controller, FMI 3.
+PAIRS = [
+    ("ForceUnicycle", "SafetyController"),
+    ("ForceUnicycle", f"{FMI3_DIR}/SafetyController"),
+    (f"{FMI3_DIR}/ForceUnicycle", f"{FMI3_DIR}/SafetyController"),
+]
 
 
 @pytest.fixture(scope="module")
@@ -261,14 +268,15 @@ def _with_zig_linux_binary(fmu: Path, directory: Path) -> Path:
 
 @pytest.mark.parametrize("name", ["example2", "corridor"])
 def test_zig_linux_binaries_cosimulate_bit_for_bit_like_gcc(portable, tmp_path, name):
-    """The FMI 2 plant with the FMI 2 and the FMI 3 controller, QP at Ts = 10 ms: every
-    recorded column of the zig pair equals the gcc pair's (no tolerance)."""
+    """The FMI 2 pair, the FMI 2 plant with the FMI 3 controller and the FMI 3 pair, QP at
+    Ts = 10 ms: every recorded column of the zig pair equals the gcc pair's (no tolerance)."""
     scenario = load_scenario(name).replace(controller="qp", Ts=0.01)
-    plant = portable["ForceUnicycle"]
-    zig_plant = _with_zig_linux_binary(plant, tmp_path / "plant")
-    for key in ("SafetyController", f"{FMI3_DIR}/SafetyController"):
-        controller = portable[key]
-        zig_controller = _with_zig_linux_binary(controller, tmp_path / key.replace("/", "-"))
+    for key in PAIRS:
+        plant, controller = (portable[k] for k in key)
+        zig_plant, zig_controller = (
+            _with_zig_linux_binary(portable[k], tmp_path / "-".join(key) / k.replace("/", "-"))
+            for k in key
+        )
         runs = [
             cosimulate(
                 c,
@@ -363,7 +371,7 @@ def agreement(run: np.ndarray, linux: np.ndarray) -> dict[str, float]:
     }
 
 
-#: The bounds of ``agreement``. Measured (Examples 1 and 2, the FMI 2 and the FMI 3 controller
+#: The bounds of ``agreement``. Measured (Examples 1 and 2, the FMI 2 and the FMI 3 FMUs
 #: alike; wine 8.0 and its UCRT math, qemu-user 7.2 with Debian's aarch64 glibc 2.36):
 #: states_far 1.8e-12 (win64) / 3.5e-13 (aarch64), u_far 1.8e-11 / 3.7e-12, xy and h
 #: 4.2e-10 / 6.0e-10, min_h 5.2e-15 / 1.3e-15; before the robot is within 1 mm of the goal
@@ -374,11 +382,10 @@ TOLERANCE = {"states_far": 1e-11, "u_far": 1e-10, "xy": 5e-9, "h": 5e-9, "min_h"
 @pytest.mark.parametrize("example", ["example1", "example2"])
 def test_closed_loop_on_another_platform_agrees_with_linux(portable, c_host, emulated, example):
     platform, command, env = emulated
-    plant = portable["ForceUnicycle"]
     folders, windows = EMULATED[platform][1], EMULATED[platform][2]
     runs = {}
-    for key in ("SafetyController", f"{FMI3_DIR}/SafetyController"):
-        controller = portable[key]
+    for key in PAIRS:
+        plant, controller = (portable[k] for k in key)
         linux = _host_run([str(c_host)], None, plant, controller, None, False, example)
         run = runs[key] = _host_run(command, env, plant, controller, folders, windows, example)
         assert run.shape == linux.shape == (round(STOP / TS) + 1, 9)
@@ -389,8 +396,9 @@ def test_closed_loop_on_another_platform_agrees_with_linux(portable, c_host, emu
         for rows in (run, linux):
             assert rows[:, 8].min() > 0  # safe on both platforms
             assert np.hypot(rows[-1, 1], rows[-1, 2]) < 1e-5  # and parked at the goal
-    # the FMI 3 controller's binary gives the FMI 2 one's loop on the same platform, bit for bit
-    np.testing.assert_array_equal(*runs.values())
+    # the FMI 3 binaries give the FMI 2 ones' loop on the same platform, bit for bit
+    for run in runs.values():
+        np.testing.assert_array_equal(run, runs[PAIRS[0]])
 
 
 #: The functions of tests/c_host/libm_probe.c, in the order of its columns.

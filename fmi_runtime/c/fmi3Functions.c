@@ -1,5 +1,6 @@
 /*
- * fmi3Functions.c -- the FMI 3.0 Co-Simulation API layer of the shared runtime.
+ * fmi3Functions.c -- the FMI 3.0 API layer (Co-Simulation, Model Exchange) of the shared
+ * runtime.
  *
  * Like the Modelica Reference-FMUs (one model, one thin API layer per FMI version), this
  * layer holds no state machine and no model logic: every call is forwarded to the FMI 2
@@ -13,9 +14,16 @@
  *   - the logger (fmi3LogMessageCallback) and the instantiation (instantiationToken =
  *     the core's GUID);
  *   - fmi3EnterInitializationMode = fmi2SetupExperiment + fmi2EnterInitializationMode,
- *     fmi3DoStep = fmi2DoStep (never early return, no event handling).
- * Offered: Co-Simulation without event mode (hasEventMode="false"), FMU state get/set
- * and serialization. Every other function returns fmi3Error and logs why.
+ *     fmi3DoStep = fmi2DoStep (never early return, no event handling);
+ *   - Model Exchange (a model with HAS_MODEL_EXCHANGE): fmi3EnterEventMode,
+ *     fmi3UpdateDiscreteStates (= fmi2NewDiscreteStates), fmi3EnterContinuousTimeMode,
+ *     fmi3CompletedIntegratorStep, fmi3SetTime, fmi3Get/SetContinuousStates,
+ *     fmi3GetContinuousStateDerivatives (= fmi2GetDerivatives), fmi3GetEventIndicators,
+ *     fmi3GetNominalsOfContinuousStates onto their FMI 2 functions; the numbers of states
+ *     (NX) and event indicators (none).
+ * Offered: Co-Simulation without event mode (hasEventMode="false"), Model Exchange if the
+ * model has it, FMU state get/set and serialization. Every other function returns
+ * fmi3Error and logs why.
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -47,11 +55,24 @@ fmi2FreeFMUstateTYPE fmi2FreeFMUstate;
 fmi2SerializedFMUstateSizeTYPE fmi2SerializedFMUstateSize;
 fmi2SerializeFMUstateTYPE fmi2SerializeFMUstate;
 fmi2DeSerializeFMUstateTYPE fmi2DeSerializeFMUstate;
+#if HAS_MODEL_EXCHANGE
+fmi2EnterEventModeTYPE fmi2EnterEventMode;
+fmi2NewDiscreteStatesTYPE fmi2NewDiscreteStates;
+fmi2EnterContinuousTimeModeTYPE fmi2EnterContinuousTimeMode;
+fmi2CompletedIntegratorStepTYPE fmi2CompletedIntegratorStep;
+fmi2SetTimeTYPE fmi2SetTime;
+fmi2SetContinuousStatesTYPE fmi2SetContinuousStates;
+fmi2GetDerivativesTYPE fmi2GetDerivatives;
+fmi2GetEventIndicatorsTYPE fmi2GetEventIndicators;
+fmi2GetContinuousStatesTYPE fmi2GetContinuousStates;
+fmi2GetNominalsOfContinuousStatesTYPE fmi2GetNominalsOfContinuousStates;
+#endif
 
 typedef struct {
     fmi2Component core;
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback logMessage;
+    int modelExchange; /* instantiated by fmi3InstantiateModelExchange */
 } Instance3;
 
 /* fmi2 statuses and fmi3 statuses have the same values (OK .. Fatal). */
@@ -145,14 +166,40 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, siz
                                   categories));
 }
 
+/* An instance of the core of the given interface type, logging through logMessage. */
+static fmi3Instance instantiate(const char *function, fmi2Type type, fmi3String instanceName,
+                                fmi3String instantiationToken, fmi3String resourcePath,
+                                fmi3Boolean visible, fmi3Boolean loggingOn,
+                                fmi3InstanceEnvironment instanceEnvironment,
+                                fmi3LogMessageCallback logMessage) {
+    Instance3 *inst = (Instance3 *)calloc(1, sizeof(Instance3));
+    fmi2CallbackFunctions callbacks = {0};
+    if (!inst) {
+        char text[128];
+        snprintf(text, sizeof text, "%s: out of memory.", function);
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError", text);
+        return NULL;
+    }
+    inst->environment = instanceEnvironment;
+    inst->logMessage = logMessage;
+    inst->modelExchange = type == fmi2ModelExchange;
+    callbacks.logger = bridgeLogger;
+    callbacks.componentEnvironment = inst;
+    inst->core = fmi2Instantiate(instanceName, type, instantiationToken, resourcePath, &callbacks,
+                                 visible ? fmi2True : fmi2False, loggingOn ? fmi2True : fmi2False);
+    if (!inst->core) {
+        free(inst);
+        return NULL;
+    }
+    return inst;
+}
+
 fmi3Instance fmi3InstantiateCoSimulation(
     fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
     fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
     fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
-    Instance3 *inst;
-    fmi2CallbackFunctions callbacks = {0};
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate;
     if (!logMessage) return NULL;
     if (eventModeUsed || nRequiredIntermediateVariables > 0) {
@@ -161,24 +208,9 @@ fmi3Instance fmi3InstantiateCoSimulation(
                    "intermediate variables (hasEventMode = false).");
         return NULL;
     }
-    inst = (Instance3 *)calloc(1, sizeof(Instance3));
-    if (!inst) {
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateCoSimulation: out of memory.");
-        return NULL;
-    }
-    inst->environment = instanceEnvironment;
-    inst->logMessage = logMessage;
-    callbacks.logger = bridgeLogger;
-    callbacks.componentEnvironment = inst;
-    inst->core = fmi2Instantiate(instanceName, fmi2CoSimulation, instantiationToken, resourcePath,
-                                 &callbacks, visible ? fmi2True : fmi2False,
-                                 loggingOn ? fmi2True : fmi2False);
-    if (!inst->core) {
-        free(inst);
-        return NULL;
-    }
-    return inst;
+    return instantiate("fmi3InstantiateCoSimulation", fmi2CoSimulation, instanceName,
+                       instantiationToken, resourcePath, visible, loggingOn, instanceEnvironment,
+                       logMessage);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -186,13 +218,19 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3Boolean loggingOn,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
+    if (!logMessage) return NULL;
+#if HAS_MODEL_EXCHANGE
+    return instantiate("fmi3InstantiateModelExchange", fmi2ModelExchange, instanceName,
+                       instantiationToken, resourcePath, visible, loggingOn, instanceEnvironment,
+                       logMessage);
+#else
     (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible;
     (void)loggingOn;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                   "fmi3InstantiateModelExchange: the FMI 3 " MODEL_IDENTIFIER
-                   " offers Co-Simulation only.");
+    logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+               "fmi3InstantiateModelExchange: the FMI 3 " MODEL_IDENTIFIER
+               " offers Co-Simulation only.");
     return NULL;
+#endif
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -415,9 +453,116 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
     return refuse(instance, "fmi3EnterStepMode", "there is no event mode (hasEventMode = false).");
 }
 
+#if HAS_MODEL_EXCHANGE
+#define ME_ONLY(instance, function)                                                         \
+    CHECK(instance);                                                                        \
+    if (!((Instance3 *)(instance))->modelExchange)                                          \
+        return refuse(instance, function, "only in Model Exchange (Co-Simulation has no event " \
+                      "mode: hasEventMode = false).")
+#define ME_FLAG(flag) ((flag) ? true : false)
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    ME_ONLY(instance, "fmi3EnterEventMode");
+    return S3(fmi2EnterEventMode(CORE(instance)));
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsChanged,
+                                    fmi3Boolean *valuesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    fmi2EventInfo info = {0};
+    fmi2Status status;
+    ME_ONLY(instance, "fmi3UpdateDiscreteStates");
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsChanged || !valuesChanged ||
+        !nextEventTimeDefined || !nextEventTime)
+        return refuse(instance, "fmi3UpdateDiscreteStates",
+                      "the output arguments must not be NULL.");
+    status = fmi2NewDiscreteStates(CORE(instance), &info);
+    if (status > fmi2Warning) return S3(status);
+    *discreteStatesNeedUpdate = ME_FLAG(info.newDiscreteStatesNeeded);
+    *terminateSimulation = ME_FLAG(info.terminateSimulation);
+    *nominalsChanged = ME_FLAG(info.nominalsOfContinuousStatesChanged);
+    *valuesChanged = ME_FLAG(info.valuesOfContinuousStatesChanged);
+    *nextEventTimeDefined = ME_FLAG(info.nextEventTimeDefined);
+    *nextEventTime = info.nextEventTime;
+    return S3(status);
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    ME_ONLY(instance, "fmi3EnterContinuousTimeMode");
+    return S3(fmi2EnterContinuousTimeMode(CORE(instance)));
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation) {
+    fmi2Boolean enter = fmi2False, terminate = fmi2False;
+    fmi2Status status;
+    ME_ONLY(instance, "fmi3CompletedIntegratorStep");
+    if (!enterEventMode || !terminateSimulation)
+        return refuse(instance, "fmi3CompletedIntegratorStep",
+                      "the output arguments must not be NULL.");
+    status = fmi2CompletedIntegratorStep(
+        CORE(instance), noSetFMUStatePriorToCurrentPoint ? fmi2True : fmi2False, &enter,
+        &terminate);
+    if (status > fmi2Warning) return S3(status);
+    *enterEventMode = ME_FLAG(enter);
+    *terminateSimulation = ME_FLAG(terminate);
+    return S3(status);
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    ME_ONLY(instance, "fmi3SetTime");
+    return S3(fmi2SetTime(CORE(instance), time));
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx) {
+    ME_ONLY(instance, "fmi3SetContinuousStates");
+    return S3(fmi2SetContinuousStates(CORE(instance), x, nx));
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 dx[],
+                                             size_t nx) {
+    ME_ONLY(instance, "fmi3GetContinuousStateDerivatives");
+    return S3(fmi2GetDerivatives(CORE(instance), dx, nx));
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 indicators[], size_t n) {
+    ME_ONLY(instance, "fmi3GetEventIndicators");
+    return S3(fmi2GetEventIndicators(CORE(instance), indicators, n));
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx) {
+    ME_ONLY(instance, "fmi3GetContinuousStates");
+    return S3(fmi2GetContinuousStates(CORE(instance), x, nx));
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nx) {
+    ME_ONLY(instance, "fmi3GetNominalsOfContinuousStates");
+    return S3(fmi2GetNominalsOfContinuousStates(CORE(instance), nominals, nx));
+}
+
+/* The sizes: NX continuous states, no event indicators (any instance, any state). */
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *n) {
+    CHECK(instance);
+    if (!n) return refuse(instance, "fmi3GetNumberOfEventIndicators", "n must not be NULL.");
+    *n = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
+    CHECK(instance);
+    if (!n) return refuse(instance, "fmi3GetNumberOfContinuousStates", "n must not be NULL.");
+    *n = NX;
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return refuse(instance, "fmi3EnterEventMode", "there is no event mode (hasEventMode = false).");
 }
+#endif
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
                                     size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
@@ -461,7 +606,7 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
                                       state));
 }
 
-/* ---- not provided: dependencies, derivatives, clocks, Model Exchange, SE ---- */
+/* ---- not provided: dependencies, derivatives, clocks, SE (and ME without the model's) ---- */
 
 #define NOT_PROVIDED(function, why, ...)                                                    \
     fmi3Status function(fmi3Instance instance, __VA_ARGS__) { return refuse(instance, #function, why); }
@@ -471,7 +616,9 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
 static const char NO_STRUCTURE[] = "variable dependencies are given in modelDescription.xml only.";
 static const char NO_DERIVATIVES[] = "directional and adjoint derivatives are not provided.";
 static const char NO_CLOCKS[] = "the model has no clocks (plain Co-Simulation).";
+#if !HAS_MODEL_EXCHANGE
 static const char CS_ONLY[] = "the FMI 3 model offers Co-Simulation only.";
+#endif
 
 #if defined(__GNUC__)
 #pragma GCC diagnostic push
@@ -509,7 +656,8 @@ NOT_PROVIDED(fmi3SetShiftDecimal, NO_CLOCKS, const fmi3ValueReference vr[], size
              const fmi3Float64 shifts[])
 NOT_PROVIDED(fmi3SetShiftFraction, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
              const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-NOT_PROVIDED0(fmi3EvaluateDiscreteStates, CS_ONLY)
+NOT_PROVIDED0(fmi3EvaluateDiscreteStates, NO_CLOCKS)
+#if !HAS_MODEL_EXCHANGE
 NOT_PROVIDED(fmi3UpdateDiscreteStates, CS_ONLY, fmi3Boolean *discreteStatesNeedUpdate,
              fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsChanged,
              fmi3Boolean *valuesChanged, fmi3Boolean *nextEventTimeDefined,
@@ -525,7 +673,9 @@ NOT_PROVIDED(fmi3GetContinuousStates, CS_ONLY, fmi3Float64 x[], size_t nx)
 NOT_PROVIDED(fmi3GetNominalsOfContinuousStates, CS_ONLY, fmi3Float64 nominals[], size_t nx)
 NOT_PROVIDED(fmi3GetNumberOfEventIndicators, CS_ONLY, size_t *n)
 NOT_PROVIDED(fmi3GetNumberOfContinuousStates, CS_ONLY, size_t *n)
-NOT_PROVIDED(fmi3ActivateModelPartition, CS_ONLY, fmi3ValueReference clockReference,
+#endif
+NOT_PROVIDED(fmi3ActivateModelPartition, "there is no Scheduled Execution.",
+             fmi3ValueReference clockReference,
              fmi3Float64 activationTime)
 #if defined(__GNUC__)
 #pragma GCC diagnostic pop

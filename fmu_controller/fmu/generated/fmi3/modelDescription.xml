@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="SafetyController"
-  instantiationToken="{29e45e98-5d66-229d-512c-65be601e7330}"
+  instantiationToken="{3700f833-f2d1-bed7-b26a-c6c82fce8f6c}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat">
