@@ -21,14 +21,23 @@ import numpy as np
 from fmu_controller.detour import GOAL, Supervisor, Target, target_frame_state
 from fmu_controller.generated import kernel as _kernel
 from fmu_controller.lyapunov import lyapunov_P
-from fmu_controller.multi_qp import LimitedQPSolver, MultiSolution, box_bounds, solve_multi
+from fmu_controller.multi_qp import (
+    ACTIVE_CBF_BIT,
+    LimitedQPSolver,
+    MultiSolution,
+    box_bounds,
+    solve_multi,
+)
 from fmu_controller.params import SAFE_SET, ControllerParams
 from fmu_controller.polar import polar_coordinates
 from fmu_controller.qp import (
+    ACTIVE_CBF,
+    ACTIVE_CLF,
     ACTIVE_NONE,
     QPSolution,
     gamma_f,
     solve_closed_form,
+    solve_on_active_set,
     solve_proxsuite,
 )
 from fmu_controller.settings import SETTING, ControllerSettings
@@ -87,6 +96,23 @@ class ControlOutput:
         names = ("u1", "u2", "h", "B", "V", "delta1", "delta2", "margin_nu", "cbf_slack")
         for name in (*names, "target_x", "target_y"):
             object.__setattr__(self, name, float(getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One smooth piece of a switching control law (docs/theory.md, section 4).
+
+    The PMN is on (``active = 1``: u_bar = -a L1 / |L1|^2) or off (0); the closed-form QP
+    has its active set (``qp.ACTIVE_*``) and, with several obstacles, the obstacle whose
+    CBF row binds (``binding``; -1 where no CBF row is active). The law is continuous
+    across the boundaries of its pieces, but its slope jumps there, by a factor ~1/|L1|
+    that grows without bound as the tracking error (z, omega_tilde) goes to 0; the
+    continuous-time reference integrates one piece at a time and switches at the zero
+    crossings of its guards (``Controller.on_piece``).
+    """
+
+    active: int
+    binding: int = -1
 
 
 class Controller:
@@ -177,13 +203,41 @@ class Controller:
     def __call__(self, state: Sequence[float], target: Target = GOAL) -> ControlOutput:
         """The control at a measured state, with the CLF about ``target`` (the goal by
         default; a waypoint of the deadlock remedy, docs/theory.md section 7)."""
+        return self._call(state, target, None)[0]
+
+    def piece(self, state: Sequence[float], target: Target = GOAL) -> Piece | None:
+        """The piece of the law in force at a state (:class:`Piece`); None where the law
+        is not split into pieces: the nominal law, the QP with input limits or with the
+        sampled-data margin, and outside the safe set."""
+        return self._call(state, target, None)[1]
+
+    def on_piece(
+        self, state: Sequence[float], target: Target, piece: Piece | None
+    ) -> tuple[ControlOutput, tuple[float, ...]]:
+        """The control of one piece of the law and the piece's guards at a state.
+
+        Where ``piece`` is the piece in force (``piece(state)``) the control is the law's
+        (the same arithmetic); beyond it, the smooth continuation of that piece. The
+        guards are continuous and >= 0 where the piece is in force (PMN on: a; off: -a,
+        with a = Lf1 calV + alpha; QP: ``qp.solve_on_active_set`` and, with several
+        obstacles, b2_i - b2_binding). ``piece = None``: the law itself, no guards.
+        """
+        out, _, guards = self._call(state, target, piece)
+        return out, guards
+
+    def _call(
+        self, state: Sequence[float], target: Target, piece: Piece | None
+    ) -> tuple[ControlOutput, Piece | None, tuple[float, ...]]:
         if target.forward:  # the mirrored unicycle (theta + pi, -v, -u1): same CBF rows
             x, y, theta, v, omega = check_state(state)
-            out = self._evaluate((x, y, theta + math.pi, -v, omega), target)
-            return replace(out, u1=-out.u1, delta1=-out.delta1)
-        return self._evaluate(state, target)
+            out, natural, guards = self._evaluate((x, y, theta + math.pi, -v, omega), target, piece)
+            return replace(out, u1=-out.u1, delta1=-out.delta1), natural, guards
+        return self._evaluate(state, target, piece)
 
-    def _evaluate(self, state: Sequence[float], target: Target) -> ControlOutput:
+    def _evaluate(
+        self, state: Sequence[float], target: Target, piece: Piece | None = None
+    ) -> tuple[ControlOutput, Piece | None, tuple[float, ...]]:
+        """(output, the natural piece at the state, the guards of ``piece``)."""
         k = self.kernel(state, target)
         cbfs = [k, *self.obstacle_terms(state, k["rho_r"])]  # obstacle 1 from the kernel
         v, omega = float(state[3]), float(state[4])
@@ -193,27 +247,42 @@ class Controller:
         B = max(c["B"] for c in cbfs) if safe else 0.0  # B is undefined outside the safe set
         delta, active, nu, margin_ok = (0.0, 0.0), ACTIVE_NONE, 0.0, True
         feasible, slack = True, 0.0
+        natural: Piece | None = None
+        guards: tuple[float, ...] = ()
+        pieces = self.margin_hold == 0.0 and self.solver == "closed_form"
         if self.mode == "nominal":
             u = (k["u1_nom"], k["u2_nom"])
         elif self.mode == "pmn":
-            u_bar = pmn_u_bar(k)
+            if piece is None:
+                u_bar = pmn_u_bar(k)
+                natural = Piece(int(bool(u_bar.any())))
+            else:
+                u_bar, guards = pmn_on_piece(k, piece.active)
             u = (k["rho_r"] * u_bar[0], u_bar[1])
         elif not safe:  # outside the safe set B is undefined: brake (docs/theory.md)
             u = brake
+        elif piece is not None and not self.params.has_limits:  # one piece of the QP
+            sol, active, guards = self._qp_on_piece(k, cbfs, piece)
+            u = (k["rho_r"] * sol.u_bar[0], sol.u_bar[1])
+            delta = (sol.delta[0], sol.delta[1])
         elif len(cbfs) == 1 and not self.params.has_limits:  # the paper's QP (QP1)
             sol = self.solve_qp(k)
             if self.margin_hold > 0.0:
                 sol, nu, margin_ok = self.solve_qp_with_margin(k, state, sol)
             u = (k["rho_r"] * sol.u_bar[0], sol.u_bar[1])
             delta, active = (sol.delta[0], sol.delta[1]), sol.active_set
+            if pieces:
+                natural = Piece(active, 0 if active & ACTIVE_CBF else -1)
         else:  # several obstacles and/or input limits (docs/theory.md, section 6)
             multi, nu, margin_ok = self.solve_multi(k, cbfs, state)
             u = (k["rho_r"] * multi.u_bar[0], multi.u_bar[1])
             delta, active = (multi.delta[0], multi.delta[1]), multi.active_set
             feasible, slack = multi.feasible, multi.cbf_slack
+            if pieces and not self.params.has_limits:
+                natural = self._multi_piece(cbfs, active)
         w = parking_weight(k["rho"], self.params.rho_min)
         u = self.saturate(w * u[0] + (1 - w) * brake[0], w * u[1] + (1 - w) * brake[1])
-        return ControlOutput(
+        out = ControlOutput(
             *u,
             h,
             B,
@@ -229,6 +298,37 @@ class Controller:
             target.x,
             target.y,
         )
+        return out, natural, guards
+
+    def _multi_piece(self, cbfs: list[dict[str, float]], active: int) -> Piece:
+        """The piece of the closed-form QP with several obstacles: the CLF bit, the CBF
+        bit and the first obstacle attaining min_i b2_i where a CBF row is active."""
+        b2 = self.cbf_bounds(cbfs)
+        cbf = active & ~ACTIVE_CLF != 0
+        return Piece(
+            (active & ACTIVE_CLF) | (ACTIVE_CBF if cbf else 0), b2.index(min(b2)) if cbf else -1
+        )
+
+    def _qp_on_piece(
+        self, k: dict[str, float], cbfs: list[dict[str, float]], piece: Piece
+    ) -> tuple[QPSolution, int, tuple[float, ...]]:
+        """The closed-form QP on one active set with the CBF row of obstacle
+        ``piece.binding`` (min_i b2_i where no CBF row is active): the solution, the
+        active-set output and the guards (``on_piece``)."""
+        L1, b1, L2, _ = self.qp_data(k)
+        b2 = self.cbf_bounds(cbfs)
+        cbf = piece.active & ACTIVE_CBF
+        j = piece.binding if cbf and 0 <= piece.binding < len(b2) else b2.index(min(b2))
+        sol, guards = solve_on_active_set(L1, b1, L2, b2[j], self.params.m, piece.active)
+        if cbf:  # the binding row stays the least
+            guards += tuple(b - b2[j] for i, b in enumerate(b2) if i != j)
+            active = (piece.active & ACTIVE_CLF) | (ACTIVE_CBF_BIT << j)
+        else:  # every CBF row must hold: the guard of the least one
+            lam1 = sol.multipliers[0]
+            g12 = float(np.asarray(L1) @ np.asarray(L2))
+            guards = guards[:1] + tuple(b + lam1 * g12 for b in b2)
+            active = piece.active
+        return sol, active, guards
 
     def saturate(self, u1: float, u2: float) -> tuple[float, float]:
         """u clipped to the input limits |u_i| <= u_i_max (where set)."""
@@ -354,3 +454,15 @@ def pmn_u_bar(k: dict[str, float]) -> np.ndarray:
     if a <= 0.0 or n2 == 0.0:
         return np.zeros(2)
     return -a * L1 / n2
+
+
+def pmn_on_piece(k: dict[str, float], active: int) -> tuple[np.ndarray, tuple[float, ...]]:
+    """u_bar of one piece of the PMN law and its guard (``Controller.on_piece``): on,
+    u_bar = -a Lg1^T / |Lg1|^2 for any sign of a (0 where Lg1 = 0), guard a; off, u_bar =
+    0, guard -a (a = Lf1 calV + alpha)."""
+    a = k["Lf1_calV"] + k["alpha_clf"]
+    if not active:
+        return np.zeros(2), (-a,)
+    L1 = np.array([k["Lg1_calV_1"], k["Lg1_calV_2"]])
+    n2 = float(L1 @ L1)
+    return (np.zeros(2) if n2 == 0.0 else -a * L1 / n2), (a,)

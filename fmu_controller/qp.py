@@ -56,6 +56,18 @@ def _feasible(value: float, bound: float, scale: float) -> bool:
     return value <= bound + FEAS_TOL * (abs(bound) + scale)
 
 
+def _gram(L1: np.ndarray, L2: np.ndarray, m: float) -> tuple[float, float, float]:
+    """G11 = (1 + 1/m)|L1|^2, G12 = L1.L2, G22 = |L2|^2 (the Gram matrix of the rows)."""
+    return (1.0 + 1.0 / m) * float(L1 @ L1), float(L1 @ L2), float(L2 @ L2)
+
+
+def _solution(L1, L2, m: float, active: int, lam1: float, lam2: float) -> QPSolution:
+    """w = -W^-1 (lambda1 c1 + lambda2 c2)^T of the multipliers."""
+    u_bar = -(lam1 * L1 + lam2 * L2)
+    delta = -(lam1 / m) * L1
+    return QPSolution(u_bar, delta, active, np.array([lam1, lam2]))
+
+
 def solve_closed_form(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
     """Exact KKT solution by enumeration of the active sets none, CLF, CBF, both.
 
@@ -72,9 +84,7 @@ def solve_closed_form(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
     """
     L1 = np.asarray(L1, dtype=float)
     L2 = np.asarray(L2, dtype=float)
-    g11 = (1.0 + 1.0 / m) * float(L1 @ L1)
-    g12 = float(L1 @ L2)
-    g22 = float(L2 @ L2)
+    g11, g12, g22 = _gram(L1, L2, m)
     candidates: list[tuple[int, float, float]] = []
     n1, n2 = np.sqrt(g11), np.sqrt(g22)
     if _feasible(0.0, b1, 0.0) and _feasible(0.0, b2, 0.0):
@@ -96,9 +106,41 @@ def solve_closed_form(L1, b1: float, L2, b2: float, m: float) -> QPSolution:
     if not candidates:
         raise ValueError("gamma-m QP infeasible: no active set satisfies the KKT conditions")
     active, lam1, lam2 = candidates[0]
-    u_bar = -(lam1 * L1 + lam2 * L2)
-    delta = -(lam1 / m) * L1
-    return QPSolution(u_bar, delta, active, np.array([lam1, lam2]))
+    return _solution(L1, L2, m, active, lam1, lam2)
+
+
+def solve_on_active_set(
+    L1, b1: float, L2, b2: float, m: float, active: int
+) -> tuple[QPSolution, tuple[float, ...]]:
+    """The KKT point of one active set, whether or not it is the optimum, and its guards.
+
+    On the region of the state space where ``active`` is the optimal active set this is
+    ``solve_closed_form`` (the same arithmetic); beyond it, it is the smooth continuation
+    of that piece of the law. The guards are continuous functions of the data that are
+    >= 0 exactly where the active set's KKT conditions hold: none: (b1, b2); CLF:
+    (lambda1 G11, b2 + lambda1 G12); CBF: (lambda2 G22, b1 + lambda2 G12); both:
+    (lambda1 det G, lambda2 det G). The continuous-time reference integrates one piece at
+    a time and switches where a guard crosses zero (docs/theory.md, section 4).
+    """
+    L1 = np.asarray(L1, dtype=float)
+    L2 = np.asarray(L2, dtype=float)
+    g11, g12, g22 = _gram(L1, L2, m)
+    lam1 = lam2 = 0.0
+    if active == ACTIVE_NONE:
+        guards: tuple[float, ...] = (b1, b2)
+    elif active == ACTIVE_CLF:
+        lam1 = -b1 / g11 if g11 > 0.0 else 0.0
+        guards = (-b1, b2 + lam1 * g12)
+    elif active == ACTIVE_CBF:
+        lam2 = -b2 / g22 if g22 > 0.0 else 0.0
+        guards = (-b2, b1 + lam2 * g12)
+    else:
+        det = g11 * g22 - g12 * g12
+        n1, n2 = -b1 * g22 + b2 * g12, -b2 * g11 + b1 * g12
+        if det > 0.0:
+            lam1, lam2 = n1 / det, n2 / det
+        guards = (n1, n2)
+    return _solution(L1, L2, m, active, lam1, lam2), guards
 
 
 def solve_proxsuite(L1, b1: float, L2, b2: float, m: float) -> QPSolution:

@@ -251,11 +251,11 @@ def test_eps_integrator_agrees_with_the_default(results):
 
 
 def test_controller_failure_is_a_clear_error(monkeypatch):
-    class Failing(reference.Controller):
-        def __call__(self, state):
+    class Failing(reference.Controller):  # the law and every piece of it
+        def _call(self, state, target, piece):
             if state[0] < 6.9:
                 raise ValueError("state component x must be finite, got nan")
-            return super().__call__(state)
+            return super()._call(state, target, piece)
 
     monkeypatch.setattr(reference, "Controller", Failing)
     with pytest.raises(SimulationError, match=r"controller 'qp' failed at t = .* must be finite"):
@@ -263,10 +263,10 @@ def test_controller_failure_is_a_clear_error(monkeypatch):
 
 
 def test_nonfinite_input_is_a_clear_error(monkeypatch):
-    class Nan(reference.Controller):
-        def __call__(self, state):
-            out = super().__call__(state)
-            return type(out)(float("nan"), out.u2, out.h, out.B, out.V)
+    class Nan(reference.Controller):  # the law and every piece of it
+        def _call(self, state, target, piece):
+            out, natural, guards = super()._call(state, target, piece)
+            return type(out)(float("nan"), out.u2, out.h, out.B, out.V), natural, guards
 
     monkeypatch.setattr(reference, "Controller", Nan)
     with pytest.raises(SimulationError, match="non-finite input"):

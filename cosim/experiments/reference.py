@@ -6,6 +6,19 @@ sampling, no delay), by scipy's ``solve_ivp`` (DOP853). The nominal and PMN laws
 smooth along trajectories; the QP law is only Lipschitz where the active set switches,
 which costs step rejections but not accuracy (docs/examples.md, "accuracy").
 
+Pieces: the PMN and the closed-form QP are continuous, but their slope jumps where the
+PMN switches on (a = Lf1 calV + alpha = 0) or the QP's active set changes, by a factor
+~1/|Lg1 calV| that grows without bound as the tracking error (z, omega_tilde) goes to 0.
+Near the goal, in the blend into braking, the braking pushes the state across the switch
+again and again; an implicit method whose Newton iterations straddle such a kink cuts its
+steps to 1e-11 s and stalls (docs/theory.md, section 4). So the law is integrated one
+smooth piece at a time (``Controller.on_piece``: the piece's formula, continued beyond
+it): the piece in force is frozen for a segment, its guards are terminal events, and at
+the first zero crossing of a guard (``_first_crossing``) the next piece is the law's just
+beyond it (``_next_piece``). The law is continuous across the boundaries of its pieces,
+so this is its classical solution (no sliding); frozen pieces take steps of at most
+PIECE_MAX_STEP. ``pieces = False`` integrates the law as it is.
+
 Events: h(x, y) = 0 (downwards) gives the exact first violation time and rho = 0.01
 (downwards) the exact settling time. The solution is returned on a uniform output grid
 (``dt_out``, default 1 ms) with the control and the controller's diagnostics evaluated
@@ -47,11 +60,12 @@ from typing import Any
 
 import numpy as np
 import scipy.integrate
+import scipy.optimize
 from scipy.integrate import OdeSolver, solve_ivp
 
 from cosim.experiments.metrics import RHO_SETTLE, summarize
 from cosim.experiments.scenarios import Scenario
-from fmu_controller.controllers import Controller
+from fmu_controller.controllers import Controller, Piece
 from fmu_controller.detour import DWELL, GOAL, N_GUARDS, Supervisor, Target
 from fmu_controller.polar import polar_coordinates
 from fmu_controller.vocabulary import STATE_NAMES
@@ -71,6 +85,18 @@ MAX_WALL = 60.0
 MAX_NFEV = 5_000_000
 #: The explicit methods of solve_ivp (checked for stiffness).
 EXPLICIT = ("RK23", "RK45", "DOP853")
+#: Steps (s) along the old piece's flow at which the next piece is looked for, after a
+#: guard of the piece in force crossed zero (``_next_piece``).
+PIECE_LOOKAHEAD = (1e-9, 1e-7, 1e-5)
+#: A piece switch within PIECE_STALL (relative to t) of the last one makes no progress;
+#: after PIECE_STALL_EVENTS of them in a row the run goes on with the law itself.
+PIECE_STALL = 1e-12
+PIECE_STALL_EVENTS = 20
+#: Largest step (s) while a piece is frozen (the error estimate cannot see the next
+#: piece; a piece whose input is 0 would otherwise take steps of seconds), and samples
+#: of the step that ends with a guard's event scanned for an earlier crossing.
+PIECE_MAX_STEP = 1e-2
+PIECE_SCAN = 32
 #: Seconds between the progress lines of a reference run with ``progress``.
 LOG_INTERVAL = 10.0
 DIAGNOSTICS = (
@@ -160,18 +186,52 @@ class ReferenceResult:
         return out
 
 
-def closed_loop_rhs(controller: Controller, target: Callable[[], Target] | None = None):
+class _Law:
+    """The controller on the piece of its law in force (``Controller.on_piece``; None:
+    the law itself), one evaluation per state shared by the right-hand side and the
+    piece's guard events; ``target()`` is the deadlock remedy's target in force."""
+
+    def __init__(self, controller: Controller, target: Callable[[], Target] | None = None):
+        self.controller = controller
+        self.target = target or (lambda: GOAL)
+        self.piece: Piece | None = None
+        self._key: Any = None
+        self._value: tuple[Any, tuple[float, ...]] = (None, ())
+
+    def __call__(self, s: np.ndarray) -> tuple[Any, tuple[float, ...]]:
+        target = self.target()
+        key = (np.asarray(s, dtype=float).tobytes(), target, self.piece)
+        if key != self._key:
+            if self.piece is None:
+                value = (self.controller(s, target), ())
+            else:
+                value = self.controller.on_piece(s, target, self.piece)
+            self._key, self._value = key, value
+        return self._value
+
+
+def _checked(controller: Controller, t: float, s: np.ndarray, evaluate: Callable, *args) -> Any:
+    """``evaluate(*args)``, its ValueError (non-finite state, infeasible QP) as a
+    SimulationError naming the controller, the time and the state s."""
+    try:
+        return evaluate(*args)
+    except ValueError as exc:
+        raise SimulationError(
+            f"controller {controller.mode!r} failed at t = {t:.9g} s, "
+            f"state = {np.array2string(np.asarray(s), precision=6)}: {exc}"
+        ) from exc
+
+
+def closed_loop_rhs(
+    controller: Controller, target: Callable[[], Target] | None = None, law: _Law | None = None
+):
     """f(t, state) of the continuous closed loop, raising SimulationError on failure;
-    ``target()`` is the deadlock remedy's target in force (None: the goal)."""
+    ``target()`` is the deadlock remedy's target in force (None: the goal); ``law`` the
+    controller on a piece of its law (default: the law itself)."""
+    law = law or _Law(controller, target)
 
     def rhs(t: float, s: np.ndarray) -> list[float]:
-        try:
-            out = controller(s) if target is None else controller(s, target())
-        except ValueError as exc:  # non-finite state, infeasible QP
-            raise SimulationError(
-                f"controller {controller.mode!r} failed at t = {t:.9g} s, "
-                f"state = {np.array2string(np.asarray(s), precision=6)}: {exc}"
-            ) from exc
+        out = _checked(controller, t, s, law, s)[0]
         if not (math.isfinite(out.u1) and math.isfinite(out.u2)):
             raise SimulationError(
                 f"controller {controller.mode!r} returned a non-finite input "
@@ -289,6 +349,7 @@ def simulate_reference(
     max_nfev: int | None = MAX_NFEV,
     progress: bool = False,
     rest: bool = False,
+    pieces: bool = True,
 ) -> ReferenceResult:
     """Integrate the continuous closed loop of a scenario.
 
@@ -314,6 +375,9 @@ def simulate_reference(
         End the integration where the closed loop is pure braking for good and fill in
         the closed-form tail to the stop time (module docstring); False: integrate to
         the stop time.
+    pieces : bool
+        Integrate the law one smooth piece at a time, switching at the zero crossings of
+        the piece's guards (module docstring); False: the law as it is.
 
     Returns
     -------
@@ -362,8 +426,11 @@ def simulate_reference(
     t0, y0 = 0.0, np.asarray(scenario.initial_state, dtype=float)
     target = GOAL if supervisor is None else supervisor.advance(GOAL, y0, 0.0)
     switches = [(0.0, target)]  # the remedy's target from each time on
-    rhs = closed_loop_rhs(controller, None if supervisor is None else lambda: switches[-1][1])
+    law = _Law(controller, None if supervisor is None else lambda: switches[-1][1])
+    law.piece = _checked(controller, 0.0, y0, controller.piece, y0, target) if pieces else None
+    rhs = closed_loop_rhs(controller, law=law)
     guard_events = [] if supervisor is None else _guard_events(supervisor, switches)
+    piece_switches, stalled, pieces_off = 0, 0, None
     watch = _Watch(max_wall, max_nfev, scenario.stop_time, progress)
     ts, ys, events, methods = [], [], ([], []), [method]
     t_stiff, stopped = None, None
@@ -381,6 +448,8 @@ def simulate_reference(
                 t_end = min(t_end, dwell_end)
             else:
                 guards = guard_events
+        n_piece = len(_checked(controller, t0, y0, law, y0)[1])
+        piece_events = _piece_events(law, n_piece) if law.piece is not None else []
         t_eval = grid[(grid >= t0) & (grid <= t_end)]
         extra = t_end < scenario.stop_time and (t_eval.size == 0 or t_eval[-1] < t_end)
         if extra:  # the end of a dwell time between grid points: its state, not kept
@@ -391,9 +460,11 @@ def simulate_reference(
             y0,
             method=watch.solver(phase_method),
             t_eval=t_eval,
-            events=base + guards,
+            events=base + guards + piece_events,
             rtol=rtol,
             atol=atol,
+            dense_output=bool(piece_events),
+            max_step=PIECE_MAX_STEP if piece_events else np.inf,
         )
         watch.nfev_done += int(sol.nfev)
         y_end = sol.y[:, -1] if np.size(sol.y) else y0
@@ -415,6 +486,7 @@ def simulate_reference(
             new = supervisor.advance(switches[-1][1], y0, t0)
             if new is not switches[-1][1]:
                 switches.append((t0, new))
+                law.piece = controller.piece(y0, new) if law.piece is not None else None
             continue
         if watch.reason == _Watch.STIFF:
             t0, y0 = watch.t, watch.y
@@ -436,6 +508,22 @@ def simulate_reference(
             t0, y0 = float(sol.t_events[k][0]), sol.y_events[k][0]
             new = supervisor.transition(switches[-1][1], y0, k - len(base))
             switches.append((t0, replace(new, since=t0)))
+            law.piece = controller.piece(y0, switches[-1][1]) if law.piece is not None else None
+            continue
+        first = len(base) + len(guards)
+        fired = [i for i in range(first, first + len(piece_events)) if sol.t_events[i].size]
+        if fired:  # a guard of the law's piece: the next piece from the event on
+            k = fired[0]
+            t_event, y0 = _first_crossing(sol, law, t0, float(sol.t_events[k][0]))
+            if t_event < float(sol.t_events[k][0]):  # an earlier root: drop what follows it
+                keep_t = ts[-1] <= t_event
+                ts[-1], ys[-1] = ts[-1][keep_t], ys[-1][:, keep_t]
+            stalled = stalled + 1 if t_event - t0 <= PIECE_STALL * max(1.0, t0) else 0
+            t0 = t_event
+            piece_switches += 1
+            law.piece = _checked(controller, t0, y0, _next_piece, law, rhs, t0, y0)
+            if stalled >= PIECE_STALL_EVENTS:  # no progress between switches: the law itself
+                law.piece, pieces_off = None, t0
             continue
         t0, y0 = float(sol.t_events[2][0]), sol.y_events[2][0]  # rho_stiff
         methods.append("Radau")
@@ -467,6 +555,8 @@ def simulate_reference(
             "t_stiff": t_stiff,
             "t_rest": t_rest,
             "switches": len(switches) - 1,
+            "piece_switches": piece_switches,
+            "pieces_off": pieces_off,
         },
         complete=stopped is None,
         stopped=stopped,
@@ -500,6 +590,54 @@ def braking_tail(params: Any, s0: Sequence[float], tau: np.ndarray) -> np.ndarra
     y = y0 + scipy.integrate.cumulative_trapezoid(v * np.sin(theta), fine, initial=0.0)
     at = np.searchsorted(fine, tau)
     return np.vstack([x[at], y[at], theta[at], v[at], w0 * np.exp(-kw * fine[at])])
+
+
+def _piece_events(law: _Law, n: int) -> list:
+    """solve_ivp event functions of the guards of the law's piece in force (terminal,
+    falling: the piece ends where a guard reaches 0 from above)."""
+
+    def make(k: int):
+        def guard(t: float, s: np.ndarray) -> float:
+            return law(s)[1][k]
+
+        guard.terminal = True
+        guard.direction = -1
+        return guard
+
+    return [make(k) for k in range(n)]
+
+
+def _first_crossing(sol: Any, law: _Law, t0: float, t_event: float) -> tuple[float, np.ndarray]:
+    """The first zero crossing of a guard of the piece in force within the solver step
+    that ended with the event at ``t_event`` (solve_ivp finds a root of a sign change
+    between two steps, not necessarily the first one): guards sampled at
+    PIECE_SCAN points of the step's dense output, the first fall located by brentq."""
+    steps = sol.sol.ts
+    j = max(0, int(np.searchsorted(steps, t_event)) - 1)
+    grid = np.linspace(max(t0, float(steps[j])), t_event, PIECE_SCAN + 1)
+    g = np.array([law(sol.sol(t))[1] for t in grid])
+    falls = np.argwhere((g[:-1] > 0.0) & (g[1:] <= 0.0))
+    if falls.size and grid[falls[0][0] + 1] < t_event:
+        i, k = (int(a) for a in falls[0])
+        t = scipy.optimize.brentq(
+            lambda tt: law(sol.sol(tt))[1][k], grid[i], grid[i + 1], xtol=1e-15, rtol=1e-15
+        )
+        return float(t), np.asarray(sol.sol(t), dtype=float)
+    return t_event, np.asarray(sol.sol(t_event), dtype=float)
+
+
+def _next_piece(law: _Law, rhs: Callable, t: float, y: np.ndarray) -> Piece | None:
+    """The piece in force just after a guard of ``law.piece`` crossed zero at (t, y): the
+    law's piece at y + dt f(y) along the flow of the old piece (which the new one meets
+    continuously), for the first of PIECE_LOOKAHEAD that leaves the old piece; the law's
+    piece at y if none does (a grazing crossing)."""
+    controller, target = law.controller, law.target()
+    f = np.asarray(rhs(t, y), dtype=float)
+    for dt in PIECE_LOOKAHEAD:
+        new = controller.piece(y + dt * f, target)
+        if new != law.piece:
+            return new
+    return controller.piece(y, target)
 
 
 def _guard_events(supervisor: Supervisor, switches: list[tuple[float, Target]]) -> list:
