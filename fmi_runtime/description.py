@@ -152,6 +152,9 @@ class ModelSpec:
         The model implements ``doStep()`` (``HAS_DO_STEP``).
     tolerance_variable
         Name of the Real parameter holding the embedded solver's tolerance.
+    max_steps_variable
+        Name of the Real parameter holding the most internal steps the embedded solver
+        takes in one communication step (a whole number; ``VR_INTEGRATOR_MAX_STEPS``).
     extra_config
         Extra C text appended to ``config.h`` (e.g. a ``ModelUserData`` typedef).
     default_experiment
@@ -172,6 +175,7 @@ class ModelSpec:
     model_exchange: bool = True
     custom_do_step: bool = False
     tolerance_variable: str | None = None
+    max_steps_variable: str | None = None
     extra_config: str = ""
     default_experiment: dict[str, str] = field(default_factory=dict)
     generation_tool: str = "safecosim fmi_runtime"
@@ -213,6 +217,8 @@ class ModelSpec:
                     raise ValueError(f"{v.name}: unknown dependency {dep}")
         if self.tolerance_variable and self.tolerance_variable not in by_name:
             raise ValueError(f"unknown tolerance variable {self.tolerance_variable}")
+        if self.max_steps_variable and self.max_steps_variable not in by_name:
+            raise ValueError(f"unknown step limit variable {self.max_steps_variable}")
         if self.model_exchange and self.custom_do_step:
             raise ValueError("a model with a custom doStep cannot offer Model Exchange")
         if self.fmi_version not in RUNTIME_SOURCES:
@@ -530,6 +536,9 @@ def render_config_header(spec: ModelSpec, guid: str) -> str:
     if spec.tolerance_variable:
         c_name = next(v.c_name for v in spec.variables if v.name == spec.tolerance_variable)
         lines.append(f"#define VR_INTEGRATOR_TOLERANCE VR_{c_name}")
+    if spec.max_steps_variable:
+        c_name = next(v.c_name for v in spec.variables if v.name == spec.max_steps_variable)
+        lines.append(f"#define VR_INTEGRATOR_MAX_STEPS VR_{c_name}")
     if spec.extra_config:
         lines += ["", spec.extra_config]
     lines += ["", "#endif", ""]

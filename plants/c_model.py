@@ -2,7 +2,9 @@
 FMU's ``model.c`` and variable list (:class:`fmi_runtime.ModelSpec`).
 
 Variables, in value-reference order: the declared variables (declaration order),
-then one ``der(x)`` per state, then the embedded solver's ``integratorTolerance``.
+then one ``der(x)`` per state, then the embedded solver's ``integratorTolerance`` and
+``integratorMaxSteps`` (the most internal steps it takes in one communication step; past
+that, ``fmi2DoStep`` returns fmi2Error with a message naming the limit and the time).
 
 A state with a literal start is ``initial="exact"`` (settable before initialization); a
 state whose start is an expression of parameters (``Real x(start = x0, fixed = true)``)
@@ -25,6 +27,11 @@ from plants.modelica import FUNCTIONS, Binary, Call, Declaration, Expr, FlatMode
 #: Default error tolerance of the Co-Simulation solver (see docs/plants.md).
 DEFAULT_TOLERANCE = 1e-10
 TOLERANCE_NAME = "integratorTolerance"
+#: Default of the most internal solver steps in one communication step (docs/plants.md).
+DEFAULT_MAX_STEPS = 1000
+MAX_STEPS_NAME = "integratorMaxSteps"
+#: The range of ``integratorMaxSteps`` (a whole number, checked by the runtime).
+MAX_STEPS_RANGE = (1.0, 1e9)
 
 
 def der_name(state: str) -> str:
@@ -96,7 +103,9 @@ def _initial_deps(
     return tuple(n for n in order if n in found)
 
 
-def variables(flat: FlatModel, tolerance: float = DEFAULT_TOLERANCE) -> list[Variable]:
+def variables(
+    flat: FlatModel, tolerance: float = DEFAULT_TOLERANCE, max_steps: int = DEFAULT_MAX_STEPS
+) -> list[Variable]:
     """The FMU variable list of ``flat``."""
     order = [d.name for d in flat.parameters + flat.inputs + flat.states]
     runtime_knowns = {d.name for d in flat.inputs + flat.states}  # Outputs, Derivatives
@@ -198,6 +207,19 @@ def variables(flat: FlatModel, tolerance: float = DEFAULT_TOLERANCE) -> list[Var
             "Dormand-Prince 5(4) Co-Simulation solver",
         )
     )
+    result.append(
+        Variable(
+            name=MAX_STEPS_NAME,
+            causality="parameter",
+            variability="fixed",
+            initial="exact",
+            start=float(max_steps),
+            min=MAX_STEPS_RANGE[0],
+            max=MAX_STEPS_RANGE[1],
+            description="most internal steps of the Co-Simulation solver in one "
+            "communication step (a whole number); past it fmi2DoStep returns fmi2Error",
+        )
+    )
     return result
 
 
@@ -273,9 +295,11 @@ def model_c(flat: FlatModel, spec_vars: list[Variable]) -> str:
     )
 
 
-def model_spec(flat: FlatModel, tolerance: float = DEFAULT_TOLERANCE) -> ModelSpec:
+def model_spec(
+    flat: FlatModel, tolerance: float = DEFAULT_TOLERANCE, max_steps: int = DEFAULT_MAX_STEPS
+) -> ModelSpec:
     """The :class:`~fmi_runtime.ModelSpec` of a checked model."""
-    spec_vars = variables(flat, tolerance)
+    spec_vars = variables(flat, tolerance, max_steps)
     calculated_start = any(s.start_expr is not None for s in flat.states)
     return ModelSpec(
         model_identifier=flat.name,
@@ -285,6 +309,7 @@ def model_spec(flat: FlatModel, tolerance: float = DEFAULT_TOLERANCE) -> ModelSp
         generated_sources={"model.c": model_c(flat, spec_vars)},
         model_exchange=bool(flat.states),
         tolerance_variable=TOLERANCE_NAME,
+        max_steps_variable=MAX_STEPS_NAME,
         extra_config="#define HAS_CALCULATED_START 1" if calculated_start else "",
         default_experiment={"startTime": "0", "stopTime": "5", "stepSize": "1e-3"},
         generation_tool="safecosim plants.c_model",

@@ -194,13 +194,13 @@ def test_fmu_error_mid_run_writes_partial_results(fmus, tmp_path, capsys):
     )
     assert code == 1
     assert "simulation failed: plant FMU" in err and "ForceUnicycle.fmu" in err
-    assert "fmi2DoStep returned Error at t = 3.5 s" in err
-    assert "more than 100000 internal steps" in err and "Traceback" not in err
+    assert "fmi2DoStep returned Error at t = 2 s" in err
+    assert "more than 1000 internal steps (integratorMaxSteps)" in err and "Traceback" not in err
     data = read_csv(out / "result.csv")
-    assert len(data) == 8 and data["time"][-1] == pytest.approx(3.5)
+    assert len(data) == 5 and data["time"][-1] == pytest.approx(2.0)
     summary = _summary(out)
-    assert summary["complete"] is False and "t = 3.5 s" in summary["error"]
-    assert summary["steps"] == 7 and summary["stop_time"] == pytest.approx(3.5)
+    assert summary["complete"] is False and "t = 2 s" in summary["error"]
+    assert summary["steps"] == 4 and summary["stop_time"] == pytest.approx(2.0)
 
 
 def test_validate_built_fmus(fmus, capsys):

@@ -248,19 +248,20 @@ def test_broken_fmu_names_the_file(pair, tmp_path):
 
 def test_fmu_error_mid_run_reports_fmu_time_status_log_and_partial_result(pair):
     """Nominal controller at Ts = 0.5 s: the sampled loop is unstable, omega grows until
-    the plant's integrator needs more than its 100000 internal steps for one step."""
+    the plant's integrator needs more than its 1000 internal steps (the default of
+    integratorMaxSteps) for one communication step."""
     s = _scenario("example1", mode="nominal", Ts=0.5, stop=10.0)
     with pytest.raises(FMUCallError) as info:
         _run(*pair, s)
     exc = info.value
     assert exc.fmu == f"plant FMU {pair[1]}"
     assert exc.function == "fmi2DoStep" and exc.status == "Error"
-    assert exc.time == pytest.approx(3.5)
-    assert any("more than 100000 internal steps" in m for m in exc.messages)
-    assert "plant FMU" in str(exc) and "t = 3.5 s" in str(exc)
+    assert exc.time == pytest.approx(2.0)
+    assert any("more than 1000 internal steps (integratorMaxSteps)" in m for m in exc.messages)
+    assert "plant FMU" in str(exc) and "t = 2 s" in str(exc)
     partial = exc.result
     assert not partial.complete and partial.error == str(exc)
-    assert partial.t[-1] == pytest.approx(3.5) and len(partial) == 8
+    assert partial.t[-1] == pytest.approx(2.0) and len(partial) == 5
 
 
 def test_fmu_refusing_a_start_value_is_reported(pair):

@@ -20,7 +20,11 @@
 #ifndef DEFAULT_INTEGRATOR_TOLERANCE
 #define DEFAULT_INTEGRATOR_TOLERANCE 1e-10
 #endif
-#define MAX_INTERNAL_STEPS 100000
+/* The step limit of a model without VR_INTEGRATOR_MAX_STEPS (the plants have that
+ * parameter: its default is plants.c_model.DEFAULT_MAX_STEPS). */
+#ifndef DEFAULT_INTEGRATOR_MAX_STEPS
+#define DEFAULT_INTEGRATOR_MAX_STEPS 100000
+#endif
 
 /* ------------------------------------------------------------------------ */
 /* logging                                                                   */
@@ -204,6 +208,16 @@ static fmi2Status checkParameters(ModelInstance *comp) {
             return fmi2Error;
         }
     }
+#ifdef VR_INTEGRATOR_MAX_STEPS
+    {
+        const double limit = comp->d.r[VR_INTEGRATOR_MAX_STEPS];
+        if (limit != floor(limit)) {
+            logError(comp, "parameter %s = %g must be a whole number of steps.",
+                     modelRealVariables[VR_INTEGRATOR_MAX_STEPS].name, limit);
+            return fmi2Error;
+        }
+    }
+#endif
     return validateParameters(comp);
 }
 
@@ -672,7 +686,18 @@ static double integratorTolerance(ModelInstance *comp) {
 #endif
 }
 
-/* Integrate the continuous states from t0 to t0 + h with inputs held constant. */
+/* The most internal steps in one communication step (a whole number >= 1). */
+static long integratorMaxSteps(ModelInstance *comp) {
+#ifdef VR_INTEGRATOR_MAX_STEPS
+    return (long)comp->d.r[VR_INTEGRATOR_MAX_STEPS];
+#else
+    (void)comp;
+    return DEFAULT_INTEGRATOR_MAX_STEPS;
+#endif
+}
+
+/* Integrate the continuous states from t0 to t0 + h with inputs held constant, in at most
+ * integratorMaxSteps(comp) internal steps (accepted or rejected). */
 static fmi2Status integrate(ModelInstance *comp, fmi2Real t0, fmi2Real h) {
     static const double c2 = 1.0 / 5, c3 = 3.0 / 10, c4 = 4.0 / 5, c5 = 8.0 / 9;
     static const double a21 = 1.0 / 5;
@@ -691,7 +716,8 @@ static fmi2Status integrate(ModelInstance *comp, fmi2Real t0, fmi2Real h) {
     const double tEnd = t0 + h;
     double t = t0;
     double dt = comp->d.lastStepSize > 0 ? comp->d.lastStepSize : h;
-    int steps = 0;
+    const long maxSteps = integratorMaxSteps(comp);
+    long steps = 0;
 
     for (size_t k = 0; k < NX; k++) y[k] = comp->d.r[modelStateVRs[k]];
     derivativesAt(comp, t, y, k1);
@@ -699,9 +725,15 @@ static fmi2Status integrate(ModelInstance *comp, fmi2Real t0, fmi2Real h) {
     while (t < tEnd) {
         double err = 0.0, factor;
         int last = 0;
-        if (++steps > MAX_INTERNAL_STEPS) {
-            logError(comp, "fmi2DoStep: more than %d internal steps at t = %g.",
-                     MAX_INTERNAL_STEPS, t);
+        if (++steps > maxSteps) {
+#ifdef VR_INTEGRATOR_MAX_STEPS
+            const char *limitName = modelRealVariables[VR_INTEGRATOR_MAX_STEPS].name;
+#else
+            const char *limitName = "the runtime's limit";
+#endif
+            logError(comp, "fmi2DoStep: more than %ld internal steps (%s) at t = %.9g, in the "
+                           "communication step from t = %.9g to %.9g.",
+                     maxSteps, limitName, t, t0, tEnd);
             goto fail;
         }
         double step = dt;

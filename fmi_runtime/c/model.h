@@ -20,6 +20,10 @@
  *      VR_<name>                               value reference of each variable
  *      VR_INTEGRATOR_TOLERANCE (optional)      Real parameter holding the error
  *                                              tolerance of the embedded CS solver
+ *      VR_INTEGRATOR_MAX_STEPS (optional)      Real parameter holding the most
+ *                                              internal steps of that solver in one
+ *                                              communication step (a whole number,
+ *                                              checked; default 100000 without it)
  *      optionally: #define HAS_MODEL_USER_DATA 1 plus a typedef ModelUserData
  *                  (plain data, no pointers; copied by fmi2GetFMUstate)
  * 2. variables.c (generated): the variable tables declared below

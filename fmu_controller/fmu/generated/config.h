@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{d8ce9e2e-8d0b-4a74-a92e-757327bfc20c}"
+#define MODEL_GUID "{cd1da497-2117-3561-d628-1d6d5ac78cd9}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

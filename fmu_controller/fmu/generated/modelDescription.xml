@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="SafetyController"
-  guid="{d8ce9e2e-8d0b-4a74-a92e-757327bfc20c}"
+  guid="{cd1da497-2117-3561-d628-1d6d5ac78cd9}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat"

@@ -3,8 +3,8 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "DynamicUnicycle"
-#define MODEL_GUID "{07d66fb9-ca38-05e3-636e-83803d6bca86}"
-#define N_REALS 29
+#define MODEL_GUID "{a82d802f-b45e-9161-8b24-b859157d8fa5}"
+#define N_REALS 30
 #define N_INTEGERS 0
 #define N_BOOLEANS 0
 #define NX 7
@@ -40,7 +40,9 @@
 #define VR_der_F 26 /* Real der(F) */
 #define VR_der_tau 27 /* Real der(tau) */
 #define VR_integratorTolerance 28 /* Real integratorTolerance */
+#define VR_integratorMaxSteps 29 /* Real integratorMaxSteps */
 #define VR_INTEGRATOR_TOLERANCE VR_integratorTolerance
+#define VR_INTEGRATOR_MAX_STEPS VR_integratorMaxSteps
 
 #define HAS_CALCULATED_START 1
 

@@ -18,6 +18,7 @@ void setStartValues(ModelInstance *comp) {
     R(VR_F) = 0.0;
     R(VR_tau) = 0.0;
     R(VR_integratorTolerance) = 1e-10;
+    R(VR_integratorMaxSteps) = 1000.0;
 }
 
 /* the states whose start is an expression of parameters */

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="DynamicUnicycle"
-  guid="{07d66fb9-ca38-05e3-636e-83803d6bca86}"
+  guid="{a82d802f-b45e-9161-8b24-b859157d8fa5}"
   description="Unicycle with mass, inertia, viscous friction and first-order actuator lag"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat"
@@ -132,6 +132,9 @@
     </ScalarVariable>
     <ScalarVariable name="integratorTolerance" valueReference="28" causality="parameter" variability="fixed" initial="exact" description="error tolerance (relative and absolute) of the embedded Dormand-Prince 5(4) Co-Simulation solver">
       <Real start="1e-10" min="1e-15" max="0.001"/>
+    </ScalarVariable>
+    <ScalarVariable name="integratorMaxSteps" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="most internal steps of the Co-Simulation solver in one communication step (a whole number); past it fmi2DoStep returns fmi2Error">
+      <Real start="1000.0" min="1.0" max="1000000000.0"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

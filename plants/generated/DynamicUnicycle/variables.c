@@ -32,6 +32,7 @@ const VariableInfo modelRealVariables[] = {
     {"der(F)", CAUSALITY_LOCAL, VARIABILITY_CONTINUOUS, INITIAL_CALCULATED, -HUGE_VAL, HUGE_VAL, NULL}, /* 26 */
     {"der(tau)", CAUSALITY_LOCAL, VARIABILITY_CONTINUOUS, INITIAL_CALCULATED, -HUGE_VAL, HUGE_VAL, NULL}, /* 27 */
     {"integratorTolerance", CAUSALITY_PARAMETER, VARIABILITY_FIXED, INITIAL_EXACT, 1e-15, 0.001, NULL}, /* 28 */
+    {"integratorMaxSteps", CAUSALITY_PARAMETER, VARIABILITY_FIXED, INITIAL_EXACT, 1.0, 1000000000.0, NULL}, /* 29 */
 };
 
 const VariableInfo modelIntegerVariables[] = {

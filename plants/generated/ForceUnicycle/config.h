@@ -3,8 +3,8 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "ForceUnicycle"
-#define MODEL_GUID "{af428b3e-4d30-91f4-de97-d035e77904f0}"
-#define N_REALS 18
+#define MODEL_GUID "{6a63ce57-2034-dc9a-bae4-de16e3cebcf8}"
+#define N_REALS 19
 #define N_INTEGERS 0
 #define N_BOOLEANS 0
 #define NX 5
@@ -29,7 +29,9 @@
 #define VR_der_v 15 /* Real der(v) */
 #define VR_der_omega 16 /* Real der(omega) */
 #define VR_integratorTolerance 17 /* Real integratorTolerance */
+#define VR_integratorMaxSteps 18 /* Real integratorMaxSteps */
 #define VR_INTEGRATOR_TOLERANCE VR_integratorTolerance
+#define VR_INTEGRATOR_MAX_STEPS VR_integratorMaxSteps
 
 #define HAS_CALCULATED_START 1
 

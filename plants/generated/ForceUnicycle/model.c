@@ -11,6 +11,7 @@ void setStartValues(ModelInstance *comp) {
     R(VR_u1) = 0.0;
     R(VR_u2) = 0.0;
     R(VR_integratorTolerance) = 1e-10;
+    R(VR_integratorMaxSteps) = 1000.0;
 }
 
 /* the states whose start is an expression of parameters */

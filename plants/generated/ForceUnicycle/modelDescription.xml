@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="ForceUnicycle"
-  guid="{af428b3e-4d30-91f4-de97-d035e77904f0}"
+  guid="{6a63ce57-2034-dc9a-bae4-de16e3cebcf8}"
   description="Force-controlled unicycle of Han &amp; Wang: x' = v cos(theta), y' = v sin(theta), theta' = omega, v' = u1, omega' = u2"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat"
@@ -90,6 +90,9 @@
     </ScalarVariable>
     <ScalarVariable name="integratorTolerance" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="error tolerance (relative and absolute) of the embedded Dormand-Prince 5(4) Co-Simulation solver">
       <Real start="1e-10" min="1e-15" max="0.001"/>
+    </ScalarVariable>
+    <ScalarVariable name="integratorMaxSteps" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="most internal steps of the Co-Simulation solver in one communication step (a whole number); past it fmi2DoStep returns fmi2Error">
+      <Real start="1000.0" min="1.0" max="1000000000.0"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

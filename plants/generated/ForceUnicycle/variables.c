@@ -21,6 +21,7 @@ const VariableInfo modelRealVariables[] = {
     {"der(v)", CAUSALITY_LOCAL, VARIABILITY_CONTINUOUS, INITIAL_CALCULATED, -HUGE_VAL, HUGE_VAL, NULL}, /* 15 */
     {"der(omega)", CAUSALITY_LOCAL, VARIABILITY_CONTINUOUS, INITIAL_CALCULATED, -HUGE_VAL, HUGE_VAL, NULL}, /* 16 */
     {"integratorTolerance", CAUSALITY_PARAMETER, VARIABILITY_FIXED, INITIAL_EXACT, 1e-15, 0.001, NULL}, /* 17 */
+    {"integratorMaxSteps", CAUSALITY_PARAMETER, VARIABILITY_FIXED, INITIAL_EXACT, 1.0, 1000000000.0, NULL}, /* 18 */
 };
 
 const VariableInfo modelIntegerVariables[] = {

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{3700f833-f2d1-bed7-b26a-c6c82fce8f6c}"
+#define MODEL_GUID "{dccb7750-4489-2966-32bb-c46280c4aebc}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="SafetyController"
-  instantiationToken="{3700f833-f2d1-bed7-b26a-c6c82fce8f6c}"
+  instantiationToken="{dccb7750-4489-2966-32bb-c46280c4aebc}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat">

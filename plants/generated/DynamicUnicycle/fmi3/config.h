@@ -3,8 +3,8 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "DynamicUnicycle"
-#define MODEL_GUID "{ec89a4d9-4f6b-3d52-0890-42aef12ea3db}"
-#define N_REALS 29
+#define MODEL_GUID "{2abd3903-c32e-f40b-4873-9b04e65874bf}"
+#define N_REALS 30
 #define N_INTEGERS 0
 #define N_BOOLEANS 0
 #define NX 7
@@ -41,7 +41,9 @@
 #define VR_der_F 26 /* Real der(F) */
 #define VR_der_tau 27 /* Real der(tau) */
 #define VR_integratorTolerance 28 /* Real integratorTolerance */
+#define VR_integratorMaxSteps 29 /* Real integratorMaxSteps */
 #define VR_INTEGRATOR_TOLERANCE VR_integratorTolerance
+#define VR_INTEGRATOR_MAX_STEPS VR_integratorMaxSteps
 
 #define HAS_CALCULATED_START 1
 

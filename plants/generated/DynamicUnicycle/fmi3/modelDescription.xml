@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="DynamicUnicycle"
-  instantiationToken="{ec89a4d9-4f6b-3d52-0890-42aef12ea3db}"
+  instantiationToken="{2abd3903-c32e-f40b-4873-9b04e65874bf}"
   description="Unicycle with mass, inertia, viscous friction and first-order actuator lag"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat">
@@ -63,6 +63,7 @@
     <Float64 name="der(F)" valueReference="27" causality="local" variability="continuous" initial="calculated" description="time derivative of F" unit="N/s" derivative="18"/>
     <Float64 name="der(tau)" valueReference="28" causality="local" variability="continuous" initial="calculated" description="time derivative of tau" unit="N.m/s" derivative="19"/>
     <Float64 name="integratorTolerance" valueReference="29" causality="parameter" variability="fixed" initial="exact" description="error tolerance (relative and absolute) of the embedded Dormand-Prince 5(4) Co-Simulation solver" start="1e-10" min="1e-15" max="0.001"/>
+    <Float64 name="integratorMaxSteps" valueReference="30" causality="parameter" variability="fixed" initial="exact" description="most internal steps of the Co-Simulation solver in one communication step (a whole number); past it fmi2DoStep returns fmi2Error" start="1000.0" min="1.0" max="1000000000.0"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="13" dependencies="13"/>

@@ -3,8 +3,8 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "ForceUnicycle"
-#define MODEL_GUID "{043908c4-474e-c864-9154-11a9fbeff116}"
-#define N_REALS 18
+#define MODEL_GUID "{c8bc6c1a-8dc7-782f-72a0-b7142ff1c4d6}"
+#define N_REALS 19
 #define N_INTEGERS 0
 #define N_BOOLEANS 0
 #define NX 5
@@ -30,7 +30,9 @@
 #define VR_der_v 15 /* Real der(v) */
 #define VR_der_omega 16 /* Real der(omega) */
 #define VR_integratorTolerance 17 /* Real integratorTolerance */
+#define VR_integratorMaxSteps 18 /* Real integratorMaxSteps */
 #define VR_INTEGRATOR_TOLERANCE VR_integratorTolerance
+#define VR_INTEGRATOR_MAX_STEPS VR_integratorMaxSteps
 
 #define HAS_CALCULATED_START 1
 

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="ForceUnicycle"
-  instantiationToken="{043908c4-474e-c864-9154-11a9fbeff116}"
+  instantiationToken="{c8bc6c1a-8dc7-782f-72a0-b7142ff1c4d6}"
   description="Force-controlled unicycle of Han &amp; Wang: x' = v cos(theta), y' = v sin(theta), theta' = omega, v' = u1, omega' = u2"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat">
@@ -43,6 +43,7 @@
     <Float64 name="der(v)" valueReference="16" causality="local" variability="continuous" initial="calculated" description="time derivative of v" unit="m/s2" derivative="11"/>
     <Float64 name="der(omega)" valueReference="17" causality="local" variability="continuous" initial="calculated" description="time derivative of omega" unit="rad/s2" derivative="12"/>
     <Float64 name="integratorTolerance" valueReference="18" causality="parameter" variability="fixed" initial="exact" description="error tolerance (relative and absolute) of the embedded Dormand-Prince 5(4) Co-Simulation solver" start="1e-10" min="1e-15" max="0.001"/>
+    <Float64 name="integratorMaxSteps" valueReference="19" causality="parameter" variability="fixed" initial="exact" description="most internal steps of the Co-Simulation solver in one communication step (a whole number); past it fmi2DoStep returns fmi2Error" start="1000.0" min="1.0" max="1000000000.0"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="8" dependencies="8"/>
