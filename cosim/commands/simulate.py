@@ -15,6 +15,7 @@ from cosim.commands.common import (
     parse_assignment,
     scenario_from_args,
 )
+from cosim.experiments.stop_defaults import STOP_ON
 from fmu_controller.settings import SETTINGS
 
 
@@ -127,6 +128,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             python_controller=args.python_controller,
             step_size=args.step_size,
             plant_overrides=dict(parse_assignment(a) for a in args.plant_param),
+            stop_on=args.stop_on or (),
+            out_dir=args.out,  # result.csv is written as the run goes
             **coupling_options(args),
         )
     except (FMULoadError, FMUCallError) as exc:
@@ -136,19 +139,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except Exception as exc:  # e.g. a failing FMU build: a message, not a traceback
         return fail("run", f"{type(exc).__name__}: {exc}", 1)
     try:
-        paths = write_run(Path(args.out), run, figures=not args.no_figures)
+        paths = write_run(Path(args.out), run, figures=not (args.no_figures or run.interrupted))
     except OSError as exc:
         return fail("run", f"cannot write the results: {exc}", 1)
     s = run.summary
-    if not run.complete:
+    if run.interrupted:
+        print(
+            f"cosim run: interrupted at t = {s['stop_time']} s; wrote the {run.rows} points "
+            f"simulated to {paths['csv']} and {paths['summary']} (complete: false)",
+            file=sys.stderr,
+        )
+        return 130
+    if not run.complete and not s["stopped"]:
         print(f"cosim run: simulation failed: {run.cosim.error}", file=sys.stderr)
-        done = f"{len(run.cosim)} points simulated before the error"
+        done = f"{run.rows} points simulated before the error"
         print(
             f"cosim run: wrote the {done} to {paths['csv']} and {paths['summary']} "
             "(complete: false)",
             file=sys.stderr,
         )
         return 1
+    if s["stopped"]:
+        print(f"stopped: {s['stopped']} at t = {s['stop_time']} s (complete: false)")
     for key in (
         "min_h",
         "violated",
@@ -183,6 +195,14 @@ def add_run(subparsers: argparse._SubParsersAction) -> None:
         "--step-size", type=float, help="communication step h in s (Ts must be a multiple of it)"
     )
     p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
+    p.add_argument(
+        "--stop-on",
+        metavar="RULES",
+        help="end the run as soon as its answer is known: "
+        + ", ".join(STOP_ON)
+        + " (comma-separated; violation: the first point with h <= 0, divergence: the "
+        "metrics' divergence mid-run); recorded as stopped, never safe (default: none)",
+    )
     add_coupling_options(p)
     p.add_argument(
         "--param",

@@ -21,6 +21,21 @@ class TimingError(CosimError, ValueError):
     """Inconsistent timing: Ts not a multiple of h, negative latency, bad stop time."""
 
 
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run's loop: a ``KeyboardInterrupt`` that keeps what was recorded.
+
+    Attributes
+    ----------
+    result : CosimResult
+        The points recorded before the interruption (``complete`` False, ``error``
+        ``"interrupted"``); with a sink they were handed to it first.
+    """
+
+    def __init__(self, result: CosimResult) -> None:
+        super().__init__(f"interrupted at t = {result.info.get('stop_time', 0.0):.9g} s")
+        self.result = result
+
+
 class FMUCallError(CosimError):
     """An FMU returned an error status (Discard, Error, Fatal) during a run.
 

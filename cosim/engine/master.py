@@ -96,12 +96,26 @@ Jacobi, K = 1, d = 0, L = 0 (u_n = K(y_n), the law on the measurement of t_n)::
     plant input  u0    u0    u1    u2    u3
                        ^ u1 = K(y1), committed by the doStep at t_1, reaches the plant at t_2
 
+Stop rules and streaming
+------------------------
+``cosimulate(..., stop=rule)`` ends the run at the first communication point whose
+recorded values meet a condition of the :class:`~cosim.engine.stop.StopRule` (data built
+by the caller; the master knows no model): that row is the last, ``stopped`` names the
+condition's reason, ``complete`` is False. ``cosimulate(..., sink=f)`` hands the rows to
+``f`` as they are recorded, in blocks of at most ``chunk_rows`` (structured arrays in
+order, the last block at the end, after an error or an interruption too), and keeps none:
+the recording buffers hold one block (plus the latency FIFO), so a run of any length
+runs in bounded memory. Without a sink the blocks are collected into the result.
+
 Errors
 ------
 Loading problems raise :class:`FMULoadError` (naming the file), bad timing
 :class:`TimingError`, an error status of an FMU call :class:`FMUCallError` naming the
 FMU, the function, the time, the status and the FMU's log messages (captured by the
-fmpy logger callback); its ``result`` holds what was recorded before the error.
+fmpy logger callback); its ``result`` holds what was recorded before the error. A Ctrl-C
+(``KeyboardInterrupt``) during the loop becomes :class:`RunInterrupted` (a
+``KeyboardInterrupt``) whose ``result`` holds the rows recorded so far (handed to the sink
+first).
 
 Speed
 -----
@@ -121,7 +135,16 @@ from collections.abc import Mapping
 from contextlib import ExitStack
 from pathlib import Path
 
-from cosim.engine.errors import STATUS, CosimError, FMUCallError, FMULoadError, TimingError
+import numpy as np
+
+from cosim.engine.errors import (
+    STATUS,
+    CosimError,
+    FMUCallError,
+    FMULoadError,
+    RunInterrupted,
+    TimingError,
+)
 from cosim.engine.participants import (
     FMU_CLASSES,
     FMI2Slave,
@@ -130,8 +153,23 @@ from cosim.engine.participants import (
     Slave,
     read_description,
 )
-from cosim.engine.results import TIME, CosimResult, structured
+from cosim.engine.results import (
+    TIME,
+    CosimResult,
+    Sink,
+    concatenate,
+    deferred_interrupt,
+    structured,
+)
+from cosim.engine.stop import StopRule, check_variables
 from cosim.engine.timing import CLOCKS, COUPLINGS, MULTIPLE_RTOL, Timing
+
+#: Rows handed to the sink at a time (and recorded between two flushes of the buffers).
+CHUNK_ROWS = 1 << 16
+#: Rows between two evaluations of a stop rule (vectorized over the rows since the last;
+#: the run is cut at the first row that meets it, so where it is evaluated does not change
+#: the result).
+STOP_CHECK_ROWS = 32
 
 __all__ = [
     "FMU_CLASSES",
@@ -145,7 +183,9 @@ __all__ = [
     "FMUCallError",
     "FMULoadError",
     "FMUSlave",
+    "RunInterrupted",
     "Slave",
+    "StopRule",
     "Timing",
     "TimingError",
     "connections",
@@ -204,6 +244,9 @@ def cosimulate(
     *,
     controller_values: Mapping[str, float | int | bool] | None = None,
     plant_values: Mapping[str, float | int | bool] | None = None,
+    stop: StopRule | None = None,
+    sink: Sink | None = None,
+    chunk_rows: int = CHUNK_ROWS,
 ) -> CosimResult:
     """Co-simulate a controller against a plant on the grid of ``timing``.
 
@@ -218,11 +261,20 @@ def cosimulate(
         Parameters and start values set before initialization, by variable name
         (e.g. the controller's ``mode``, ``delay_samples``, the plant's initial state
         ``x``..``omega``).
+    stop : StopRule, optional
+        End the run at the first point whose recorded values meet one of its conditions
+        (module docstring, "Stop rules and streaming").
+    sink : callable, optional
+        Receives the recorded rows block by block (structured arrays, in order); the
+        result then holds no rows (``info["rows"]`` counts them).
+    chunk_rows : int
+        Rows per block.
 
     Returns
     -------
     CosimResult
-        Every recorded variable at t_0 .. t_N (module docstring: coupling order).
+        Every recorded variable at t_0 .. t_N (module docstring: coupling order), or up
+        to the point a stop rule ended the run (``stopped``).
 
     Raises
     ------
@@ -231,9 +283,16 @@ def cosimulate(
     FMUCallError
         If an FMU call returns an error status; ``exc.result`` holds the points
         recorded before it (``complete`` False).
+    RunInterrupted
+        On Ctrl-C during the loop; ``exc.result`` holds the points recorded so far.
     """
     wall_start = time.perf_counter()
     cvalues = dict(controller_values or {})
+    if chunk_rows < 1:
+        raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+    rule = stop if stop else None
+    collected: list[np.ndarray] = []
+    emit: Sink = collected.append if sink is None else sink
     with ExitStack() as stack:
         slaves = []
         for spec, name in ((controller, "controller"), (plant, "plant")):
@@ -243,64 +302,170 @@ def cosimulate(
             slaves.append(slave)
         ctl, plt = slaves
         links = connections(ctl, plt)
+        if rule is not None:
+            for s in slaves:
+                check_variables(rule, s.name, s.label, s.names("real"))
         ctl.setup(timing.start_time, cvalues)
         plt.setup(timing.start_time, dict(plant_values or {}))
-        rows = timing.n_steps + 1
+        block = min(timing.n_steps + 1, chunk_rows)
+        rows = block + timing.latency_steps  # one block and the latency FIFO before it
         plt.bind(rows, [src for src, _ in links["to_controller"]], timing)
         ctl.bind(rows, [src for src, _ in links["to_plant"]], timing)
         ctl.connect(plt.reals)
         plt.connect(ctl.reals)
         loop_start = time.perf_counter()
-        done, error = _loop(ctl, plt, timing)
+        loop = _Loop(ctl, plt, timing, block, rule, emit)
+        done, error, stopped = loop.run()
         loop_time = time.perf_counter() - loop_start
-        columns = {TIME: timing.grid(done)} | ctl.columns(done) | plt.columns(done)
         info = {
             **timing.as_dict(),
             "steps": max(done - 1, 0),
             "stop_time": timing.time(max(done - 1, 0)),
+            "rows": done,
             "controller": ctl.label,
             "plant": plt.label,
             "connections": {k: [f"{a} -> {b}" for a, b in v] for k, v in links.items()},
             "warnings": {s.name: getattr(s, "warnings", 0) for s in slaves},
             "loop_time_s": loop_time,
         }
+        if stopped is not None:
+            info["stopped"] = stopped
+        empty = loop.block_data(0, 0)
     info["wall_time_s"] = time.perf_counter() - wall_start
     result = CosimResult(
-        structured(columns),
-        complete=error is None,
-        error=None if error is None else str(error),
+        concatenate(collected) if sink is None and collected else empty,
+        complete=error is None and stopped is None,
+        error=None if error is None or isinstance(error, KeyboardInterrupt) else str(error),
         info=info,
+        stopped=stopped,
     )
+    if isinstance(error, KeyboardInterrupt):
+        result.error = "interrupted"
+        raise RunInterrupted(result) from error
     if error is not None:
         error.result = result
         raise error
     return result
 
 
-def _loop(ctl: Slave, plt: Slave, timing: Timing) -> tuple[int, FMUCallError | None]:
-    """The coupling loop; returns (points recorded, the error that stopped it or None)."""
-    n_steps, lat = timing.n_steps, timing.latency_steps
-    steps = [timing.step(n) for n in range(n_steps)]
-    jacobi = timing.coupling == "jacobi"
-    p_get, p_set, p_rec, p_step = plt.get_outputs, plt.set_inputs, plt.record, plt.do_step
-    c_set, c_rec, c_step = ctl.set_inputs, ctl.record, ctl.do_step
-    done = 0
-    try:
-        for n in range(n_steps + 1):
-            p_get(n)  # (1) plant outputs y(t_n)
-            if jacobi and n:
-                c_rec(n)  # (2) + (5) outputs c(t_n) on the inputs of t_{n-1}, all variables
-                c_set(n)  # (3) controller inputs := y(t_n)
-            else:
-                c_set(n)  # (2) controller inputs := y(t_n)
-                c_rec(n)  # (3) + (5) controller outputs u(t_n), all its variables
-            p_set(n - lat)  # (4) plant inputs := u(t_{n-L}) (0 for n < L)
-            p_rec(n)  # (5) all plant variables
-            done = n + 1
-            if n < n_steps:  # (6)
-                t, h = steps[n]
-                c_step(t, h)
-                p_step(t, h)
-    except FMUCallError as exc:
-        return done, exc
-    return done, None
+class _Loop:
+    """The coupling loop over buffers that hold one block of rows after the latency FIFO.
+
+    Buffer row ``p`` is communication point ``n = p + row0``; the rows of a block are
+    ``latency .. latency + block - 1``. When the block is full it is handed to ``emit``
+    and the last ``latency`` rows move to the front (the FIFO the plant's inputs come
+    from), so ``row0`` grows by ``block``.
+    """
+
+    def __init__(
+        self,
+        ctl: Slave,
+        plt: Slave,
+        timing: Timing,
+        block: int,
+        rule: StopRule | None,
+        emit: Sink,
+    ) -> None:
+        self.ctl, self.plt, self.timing = ctl, plt, timing
+        self.block, self.rule, self.emit = block, rule, emit
+        self.lat = timing.latency_steps
+        self.row0 = -self.lat  # buffer row 0 is point -L: row L is point 0
+        self.done = 0  # points recorded
+        self.checked = 0  # points the stop rule has seen
+        self.flushed = 0  # points handed to emit
+        self.index = {  # the reals' columns, for the stop rule
+            s.name: (s, {n: i for i, n in enumerate(s.real_order)}) for s in (ctl, plt)
+        }
+
+    def row(self, n: int) -> int:
+        return n - self.row0
+
+    def block_data(self, start: int, stop: int) -> np.ndarray:
+        """Points ``start`` .. ``stop - 1`` (all in the buffers) as a structured array."""
+        a, b = self.row(start), self.row(stop)
+        grid = self.timing.grid(stop, start)
+        columns = {TIME: grid} | self.ctl.columns(b, a) | self.plt.columns(b, a)
+        return structured(columns)
+
+    def _flush(self, upto: int) -> None:
+        if upto > self.flushed:
+            start = self.flushed
+            with deferred_interrupt():  # a Ctrl-C now is raised after the block is handed over
+                self.flushed = upto
+                self.emit(self.block_data(start, upto))
+
+    def _roll(self) -> None:
+        """The block is full (and flushed): keep the FIFO rows, start the next block."""
+        lat, full = self.lat, self.block + self.lat
+        for s in (self.ctl, self.plt):
+            for buf in (s.reals, s.ints, s.bools):
+                if lat and buf.shape[1]:
+                    buf[:lat] = buf[full - lat : full]
+        self.row0 += self.block
+        for s in (self.ctl, self.plt):
+            s.row0 = self.row0
+
+    def _check(self) -> str | None:
+        """The stop rule over the points recorded since the last check; on a hit the run
+        ends at that point (``done`` cut back to it) and its reason is returned."""
+        if self.rule is None or self.done <= self.checked:
+            return None
+        a, b = self.row(self.checked), self.row(self.done)
+
+        def column(participant: str, name: str) -> np.ndarray:
+            s, cols = self.index[participant]
+            return s.reals[a:b, cols[name]]
+
+        hit = self.rule.first(column, b - a)
+        self.checked = self.done
+        if hit is None:
+            return None
+        self.done = self.checked = self.row0 + a + hit[0] + 1
+        return hit[1]
+
+    def run(self) -> tuple[int, BaseException | None, str | None]:
+        """The coupling loop (module docstring); (points recorded, the error or interrupt
+        that ended it or None, the stop reason or None)."""
+        ctl, plt, timing = self.ctl, self.plt, self.timing
+        for s in (ctl, plt):
+            s.row0 = self.row0
+        n_steps, lat = timing.n_steps, self.lat
+        jacobi = timing.coupling == "jacobi"
+        p_get, p_set, p_rec, p_step = plt.get_outputs, plt.set_inputs, plt.record, plt.do_step
+        c_set, c_rec, c_step = ctl.set_inputs, ctl.record, ctl.do_step
+        every = STOP_CHECK_ROWS if self.rule is not None else self.block
+        error: BaseException | None = None
+        stopped: str | None = None
+        try:
+            n = 0
+            while n <= n_steps and stopped is None:
+                if self.row(n) == self.block + lat:  # the block is full
+                    self._flush(n)
+                    self._roll()
+                end = min(n_steps + 1, self.row0 + lat + self.block, n + every)
+                steps = [timing.step(k) for k in range(n, min(end, n_steps))]
+                row0 = self.row0
+                for k in range(n, end):
+                    p = k - row0
+                    p_get(p)  # (1) plant outputs y(t_n)
+                    if jacobi and k:
+                        c_rec(p)  # (2) + (5) outputs c(t_n) on the inputs of t_{n-1}
+                        c_set(p)  # (3) controller inputs := y(t_n)
+                    else:
+                        c_set(p)  # (2) controller inputs := y(t_n)
+                        c_rec(p)  # (3) + (5) controller outputs u(t_n), all its variables
+                    p_set(p - lat if k >= lat else -1)  # (4) plant inputs := u(t_{n-L})
+                    p_rec(p)  # (5) all plant variables
+                    self.done = k + 1
+                    if k < n_steps:  # (6)
+                        t, h = steps[k - n]
+                        c_step(t, h)
+                        p_step(t, h)
+                n = end
+                stopped = self._check()
+        except (FMUCallError, KeyboardInterrupt) as exc:
+            stopped = self._check()  # a stop point before the error ends the run there
+            if stopped is None:
+                error = exc
+        self._flush(self.done)
+        return self.done, error, stopped

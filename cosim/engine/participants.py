@@ -78,7 +78,9 @@ class Slave:
     (``bool_dtype``: int32 like fmi2Boolean, or 1-byte like fmi3Boolean) are the
     recording buffers, one row per communication point; the columns of ``reals`` are
     ``real_order``: the outputs other participants read first, in the order they read
-    them, so that a source row is one contiguous block.
+    them, so that a source row is one contiguous block. The buffers hold a window of the
+    run (the master flushes and reuses them, :func:`cosim.engine.master.cosimulate`):
+    buffer row ``row`` is communication point ``row + row0``.
     """
 
     name: str
@@ -89,6 +91,8 @@ class Slave:
     recorded: tuple[tuple[str, str], ...] = ()
     #: dtype of the Boolean recording buffer (the FMI boolean type).
     bool_dtype: type = np.int32
+    #: The communication point of buffer row 0 (set by the master as it reuses the buffers).
+    row0: int = 0
 
     def names(self, kind: str) -> list[str]:
         return [n for n, k in self.recorded if k == kind]
@@ -109,8 +113,13 @@ class Slave:
         """Inputs (in ``inputs`` order) come from ``source[row, :len(inputs)]``."""
         self.source = source
 
-    def columns(self, rows: int) -> dict[str, np.ndarray]:
-        """``{name.variable: recorded values}`` of the first ``rows`` points, model order."""
+    def point(self, row: int) -> int:
+        """The communication point n of buffer row ``row`` (0 for a row < 0: before any)."""
+        return row + self.row0 if row >= 0 else 0
+
+    def columns(self, rows: int, start: int = 0) -> dict[str, np.ndarray]:
+        """``{name.variable: recorded values}`` of buffer rows ``start`` .. ``rows - 1``,
+        model order (views of the buffers)."""
         index = {
             "real": {n: i for i, n in enumerate(self.real_order)},
             "int": {n: i for i, n in enumerate(self.names("int"))},
@@ -119,7 +128,7 @@ class Slave:
         buffers = {"real": self.reals, "int": self.ints, "bool": self.bools}
         out = {}
         for name, kind in self.recorded:
-            values = buffers[kind][:rows, index[kind][name]]
+            values = buffers[kind][start:rows, index[kind][name]]
             out[f"{self.name}.{name}"] = values.astype(bool) if kind == "bool" else values
         return out
 
@@ -356,7 +365,7 @@ class FMUSlave(Slave):
                 self._c, self._vr_out_addr, self._n_out, self._rbase + row * self._rstride
             )
             if s:
-                self._fail(self.FUNCTIONS["get_real"], self._t0 + row * self._h, s)
+                self._fail(self.FUNCTIONS["get_real"], self._t0 + self.point(row) * self._h, s)
 
     def set_inputs(self, row: int) -> None:
         """Set the inputs from row ``row`` of the source (zeros if ``row < 0``)."""
@@ -364,7 +373,7 @@ class FMUSlave(Slave):
             src = self._sbase + row * self._sstride if row >= 0 else self._zeros_addr
             s = self._set_real(self._c, self._vr_in_addr, self._n_in, src)
             if s:
-                self._fail(self.FUNCTIONS["set_real"], self._t0 + max(row, 0) * self._h, s)
+                self._fail(self.FUNCTIONS["set_real"], self._t0 + self.point(row) * self._h, s)
 
     def record(self, row: int) -> None:
         """Read every recorded variable into row ``row`` of the buffers."""
@@ -372,7 +381,7 @@ class FMUSlave(Slave):
         for f, vr, n, base, stride, fname in self._record_calls:
             s = f(c, vr, n, base + row * stride)
             if s:
-                self._fail(fname, self._t0 + row * self._h, s)
+                self._fail(fname, self._t0 + self.point(row) * self._h, s)
 
     def do_step(self, t: float, h: float) -> None:
         s = self._do_step(self._c, t, h, 1)

@@ -18,10 +18,13 @@ created one (0666 less the umask: 0644 under the usual umask 022), not mkstemp's
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import signal
 import tempfile
-from collections.abc import Iterator, Mapping, Sequence
+import threading
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +33,8 @@ from typing import IO, Any
 import numpy as np
 
 TIME = "time"
+#: Receives the rows of a run block by block, as they are recorded (structured arrays).
+Sink = Callable[[np.ndarray], None]
 
 
 @dataclass
@@ -42,19 +47,24 @@ class CosimResult:
         Structured array, one row per communication point t_n; fields ``time`` then
         ``<participant>.<variable>``.
     complete : bool
-        False if the run stopped early on an error (``data`` holds the points recorded
-        before it).
+        True if the run reached its stop time. False if it ended early: on an error
+        (``error``; ``data`` holds the points recorded before it), an interruption, or a
+        stop rule (``stopped``).
     error : str or None
-        The error message of an incomplete run.
+        The error message of a run that failed (``"interrupted"`` after Ctrl-C).
     info : dict
         Run configuration and timing (JSON-serializable): step_size, sample_period,
-        steps_per_sample, latency_steps, steps, wall_time_s, participants, ...
+        steps_per_sample, latency_steps, steps, rows, wall_time_s, participants, ...
+    stopped : str or None
+        The reason of the stop rule's condition that ended the run
+        (``cosim.engine.stop``), None if none did.
     """
 
     data: np.ndarray
     complete: bool = True
     error: str | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    stopped: str | None = None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -95,6 +105,32 @@ def structured(columns: Mapping[str, np.ndarray]) -> np.ndarray:
     return out
 
 
+@contextmanager
+def deferred_interrupt() -> Iterator[None]:
+    """Hold a Ctrl-C back until the block ends, then raise it: a sink gets a block whole
+    (its file, its memory and its metrics agree) or not at all. Only in the main thread and
+    under Python's own SIGINT handler (a process that ignores SIGINT is left alone)."""
+    if (
+        threading.current_thread() is not threading.main_thread()
+        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        yield
+        return
+    received: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, _frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if received:
+        raise KeyboardInterrupt
+
+
+def concatenate(blocks: Sequence[np.ndarray]) -> np.ndarray:
+    """Blocks of rows of one structured dtype as one array (the only block itself)."""
+    return blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+
+
 def _format(dtype: np.dtype) -> str:
     if dtype.kind == "f":
         return "%.17g"
@@ -124,6 +160,52 @@ def write_csv(path: str | os.PathLike, data: np.ndarray) -> Path:
         if matrix is not None:
             np.savetxt(f, matrix, fmt=fmt, delimiter=",")
     return Path(path)
+
+
+class CsvStream:
+    """``result.csv`` written as the run goes: a :data:`Sink` appending every block of rows
+    (the format of :func:`write_csv`, byte for byte the same file for the same rows).
+
+    The file is written in place, not atomically: the header with the first block, then
+    each block, flushed to the operating system, so a run that fails or is killed late
+    leaves the rows it recorded. ``close`` ends it (with the header only, if no row came).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.rows = 0
+        self._file: IO[str] | None = None
+        self._fmt = ""
+
+    def __call__(self, block: np.ndarray) -> None:
+        if self._file is None:
+            self._open(block.dtype)
+        assert self._file is not None
+        if len(block):
+            names = block.dtype.names
+            matrix = np.column_stack([block[n].astype(float) for n in names])
+            text = io.StringIO()
+            np.savetxt(text, matrix, fmt=self._fmt, delimiter=",")
+            self._file.write(text.getvalue())  # one write: a block is all there or not
+            self._file.flush()
+            self.rows += len(block)
+
+    def _open(self, dtype: np.dtype) -> None:
+        names = dtype.names
+        self._fmt = ",".join(_format(dtype[n]) for n in names)
+        self._file = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close
+        self._file.write(",".join(f'"{n}"' for n in names) + "\n")
+        self._file.flush()
+
+    def close(self, dtype: np.dtype | None = None) -> Path:
+        """Close the file (opened with ``dtype``'s header if no block came)."""
+        if self._file is None and dtype is not None:
+            self._open(dtype)
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        return self.path
 
 
 def read_csv(path: str | os.PathLike) -> np.ndarray:

@@ -139,13 +139,13 @@ class Timing:
         t = self.time(n)
         return t, (self.time(n + 1) - t if self.clock == "ns" else self.step_size)
 
-    def grid(self, rows: int | None = None) -> np.ndarray:
-        """t_0 .. t_{rows-1} (default: the whole grid)."""
+    def grid(self, rows: int | None = None, first: int = 0) -> np.ndarray:
+        """t_first .. t_{rows-1} (default: from t_0, the whole grid)."""
         rows = self.n_steps + 1 if rows is None else rows
         if self.clock == "ns":
             start, step = self._ticks
-            return (start + np.arange(rows, dtype=np.int64) * step) / _NS
-        return self.start_time + np.arange(rows) * self.step_size
+            return (start + np.arange(first, rows, dtype=np.int64) * step) / _NS
+        return self.start_time + np.arange(first, rows) * self.step_size
 
     def as_dict(self) -> dict[str, Any]:
         return {

@@ -69,12 +69,12 @@ class ComponentSlave(Slave):
     def set_inputs(self, row: int) -> None:
         n = len(self.inputs)
         values = self.source[row, :n].tolist() if row >= 0 else [0.0] * n
-        t = self.timing.time(max(row, 0))
+        t = self.timing.time(self.point(row))
         self._guard("set_inputs", t, self.component.set_inputs, values)
         self._inputs_now = values
 
     def record(self, row: int) -> None:
-        out = self._guard("outputs", self.timing.time(row), self.component.outputs)
+        out = self._guard("outputs", self.timing.time(self.point(row)), self.component.outputs)
         values = dict(zip(self.inputs, self._inputs_now, strict=True)) | out
         self.reals[row] = [values[n] for n in self.real_order]
         self.ints[row] = [values[n] for n in self._int_names]

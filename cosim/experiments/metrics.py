@@ -21,9 +21,12 @@ Thresholds (module constants, all overridable by keyword):
   ``RHO_STUCK`` in the last quarter. Window means, not speeds, so chattering inputs do not
   hide it; a run shorter than the window, or with non-finite values in it, is not stuck.
 - ``DIVERGE_FACTOR = 2`` and ``DIVERGE_SPEED = 100`` (m/s and rad/s): a run ``diverged``
-  (:func:`diverged`) if it did not complete, its min h is non-finite, its final rho is
-  non-finite or above ``DIVERGE_FACTOR`` times its initial rho, or it ends with |v| or
-  |omega| above ``DIVERGE_SPEED`` (a blown-up loop that has not yet gone far). A
+  (:func:`diverged`) if it did not complete (an error, or stopped by the divergence rule;
+  a run stopped at its first violation is judged on what it simulated), its min h is
+  non-finite, its final rho is non-finite or above ``DIVERGE_FACTOR`` times its initial
+  rho, or it ends with |v| or |omega| above ``DIVERGE_SPEED`` (a blown-up loop that has
+  not yet gone far). ``cosim.experiments.stopping`` derives the mid-run rule from the same
+  two constants. A
   stabilizing controller that ends more than twice as far from the goal as it started has
   failed, whatever its min h: such a run (Example 2 with limits at Ts = 100 ms, d = 1:
   rho 6.8 m -> 19 m, min h 17) is not "the safest" cell of a map.
@@ -235,22 +238,25 @@ def stuck(
 def diverged(
     row: dict[str, Any], factor: float = DIVERGE_FACTOR, speed: float = DIVERGE_SPEED
 ) -> bool:
-    """A run that blew up or failed: not complete (an error), non-finite min h, a
-    non-finite final rho or one above ``factor`` times the initial rho, or a final |v| or
-    |omega| above ``speed``.
+    """A run that blew up or failed: not complete (an error, or ``stopped`` by the
+    divergence rule; a run stopped at its first violation counts by its values), non-finite
+    min h, a non-finite final rho or one above ``factor`` times the initial rho, or a final
+    |v| or |omega| above ``speed``.
 
     Parameters
     ----------
     row : dict
-        A summary (``summarize``) or sweep row; ``complete``, ``error``, ``initial_rho``,
-        ``final_v`` and ``final_omega`` are used where present.
+        A summary (``summarize``) or sweep row; ``complete``, ``error``, ``stopped``,
+        ``initial_rho``, ``final_v`` and ``final_omega`` are used where present.
     factor, speed : float
 
     Returns
     -------
     bool
     """
-    if row.get("complete") is False or row.get("error"):
+    if row.get("error") or row.get("stopped") == "diverged":
+        return True
+    if row.get("complete") is False and row.get("stopped") != "violation":
         return True
     values = [row.get("min_h"), row.get("final_rho")]
     if any(v is None or not math.isfinite(float(v)) for v in values):
@@ -356,3 +362,151 @@ def summarize(
         "reached": converged,
         **parking_rule() | {"park_theta": theta_parked},
     }
+
+
+class SummaryStream:
+    """:func:`summarize` over a run that arrives block by block, in bounded memory.
+
+    ``update`` takes consecutive blocks of rows (t, states, u, h as :func:`summarize`, no
+    V); ``summary()`` returns what ``summarize`` returns on all the rows concatenated, bit
+    for bit: minima, maxima and crossings are carried over the blocks (a crossing's
+    interpolation uses the last row of the block before), and ``stuck`` is computed on
+    the trailing ``STUCK_WINDOW`` seconds, kept as the rows come.
+    """
+
+    def __init__(
+        self,
+        *,
+        rho_converged: float = RHO_CONVERGED,
+        rho_settle: float = RHO_SETTLE,
+        rest_speed: float = REST_SPEED,
+        rho_stuck: float = RHO_STUCK,
+        theta_parked: float = THETA_PARKED,
+        window: float = STUCK_WINDOW,
+    ) -> None:
+        self.rho_converged, self.rho_settle = rho_converged, rho_settle
+        self.rest_speed, self.rho_stuck, self.theta_parked = rest_speed, rho_stuck, theta_parked
+        self.window = window
+        self.rows = 0
+        self.t0 = self.rho0 = math.nan
+        self.min_h = self.max_u1 = self.max_u2 = None
+        self.crossings: dict[str, float | None] = {"h": None, "rho": None}
+        self.found = {"h": False, "rho": False}
+        self.previous: tuple[float, float, float] | None = None  # t, h, rho of the last row
+        self.last_bad = False  # the last row seen is not parked
+        self.any_bad = False
+        self.t_after_bad: float | None = None
+        self.tail_t = np.empty(0)
+        self.tail_rho = np.empty(0)
+        self.last: tuple[float, ...] = ()
+
+    def _crossing(self, key: str, t: np.ndarray, g: np.ndarray, level: float, prev: float) -> None:
+        """``first_crossing`` carried over blocks (``prev``: g of the row before, or nan)."""
+        if self.found[key]:
+            return
+        d = g - level
+        below = np.flatnonzero(~(d > 0.0))
+        if below.size == 0:
+            return
+        self.found[key] = True
+        i = int(below[0])
+        if i == 0 and self.rows == 0:
+            self.crossings[key] = float(t[0])
+            return
+        if i == 0:
+            assert self.previous is not None
+            t0, d0 = self.previous[0], prev - level
+        else:
+            t0, d0 = t[i - 1], d[i - 1]
+        d1 = d[i]
+        if not np.isfinite(d1) or d0 == d1:
+            self.crossings[key] = float(t[i])
+        else:
+            self.crossings[key] = float(t0 + (t[i] - t0) * d0 / (d0 - d1))
+
+    def update(self, t: ArrayLike, states: ArrayLike, u: ArrayLike, h: ArrayLike) -> None:
+        """The next rows: t (n,), states (n, 5), u (n, 2), h (n,)."""
+        t = np.asarray(t, dtype=float)
+        states = np.asarray(states, dtype=float)
+        u = np.asarray(u, dtype=float)
+        h = np.asarray(h, dtype=float)
+        n = t.shape[0]
+        if n == 0:
+            return
+        rho = np.hypot(states[:, 0], states[:, 1])
+        if self.rows == 0:
+            self.t0, self.rho0 = float(t[0]), float(rho[0])
+        prev_h = self.previous[1] if self.previous else math.nan
+        prev_rho = self.previous[2] if self.previous else math.nan
+        self._crossing("h", t, h, 0.0, np.float64(prev_h))
+        self._crossing("rho", t, rho, self.rho_settle, np.float64(prev_rho))
+        block_min = np.min(h)
+        self.min_h = block_min if self.min_h is None else np.minimum(self.min_h, block_min)
+        m1, m2 = np.max(np.abs(u[:, 0])), np.max(np.abs(u[:, 1]))
+        self.max_u1 = m1 if self.max_u1 is None else np.maximum(self.max_u1, m1)
+        self.max_u2 = m2 if self.max_u2 is None else np.maximum(self.max_u2, m2)
+        ok = (  # the parking rule of park_time
+            (rho <= PARK_RHO)
+            & (np.abs(wrap_angle(states[:, 2])) <= self.theta_parked)
+            & (np.abs(states[:, 3]) <= PARK_SPEED)
+            & (np.abs(states[:, 4]) <= PARK_OMEGA)
+        )
+        if self.last_bad:  # the row after the last bad one opens this block
+            self.t_after_bad = float(t[0])
+        bad = np.flatnonzero(~ok)
+        if bad.size:
+            self.any_bad = True
+            j = int(bad[-1])
+            self.t_after_bad = float(t[j + 1]) if j + 1 < n else None
+        self.last_bad = not bool(ok[-1])
+        keep_t = np.concatenate([self.tail_t, t])
+        keep_rho = np.concatenate([self.tail_rho, rho])
+        # the rows of the trailing window and the one before it (so that the tail spans
+        # at least the window, as the whole run does when it is long enough)
+        first = max(0, int(np.searchsorted(keep_t, keep_t[-1] - self.window, side="left")) - 1)
+        self.tail_t, self.tail_rho = keep_t[first:], keep_rho[first:]
+        self.previous = (float(t[-1]), float(h[-1]), float(rho[-1]))
+        self.last = (*(float(x) for x in states[-1]), float(h[-1]), float(rho[-1]))
+        self.rows += n
+
+    def summary(self) -> dict[str, Any]:
+        """The summary of every row so far (:func:`summarize`'s keys and values)."""
+        if self.rows == 0:
+            raise ValueError("no rows")
+        _, _, theta, v_end, omega_end, final_h, final_rho = self.last
+        at_rest = abs(v_end) < self.rest_speed and abs(omega_end) < self.rest_speed
+        final_theta = float(wrap_angle(theta))
+        converged = bool(final_rho < self.rho_converged)
+        t_end = float(self.tail_t[-1])
+        if t_end - self.t0 < self.window:
+            is_stuck = False
+        else:  # the window lies in the tail: stuck() on it sees the same rows
+            is_stuck = stuck(self.tail_t, self.tail_rho, rho_stuck=self.rho_stuck)
+        t_park = None
+        if not self.last_bad:  # parked since t0 or the row after the last one that was not
+            since = self.t0 if not self.any_bad else self.t_after_bad
+            assert since is not None
+            t_park = since if since <= t_end - PARK_WINDOW * (1.0 - 1e-9) else None
+        t_violation = self.crossings["h"]
+        return {
+            "min_h": float(self.min_h),
+            "violated": t_violation is not None,
+            "t_violation": t_violation,
+            "converged": converged,
+            "final_rho": final_rho,
+            "t_rho_001": self.crossings["rho"],
+            "max_abs_u1": float(self.max_u1),
+            "max_abs_u2": float(self.max_u2),
+            "undesirable_equilibrium": bool(at_rest and final_rho >= self.rho_stuck),
+            "stuck": is_stuck,
+            "initial_rho": self.rho0,
+            "final_h": final_h,
+            "final_v": v_end,
+            "final_omega": omega_end,
+            "stop_time": t_end,
+            "final_theta": final_theta,
+            "parked": t_park is not None,
+            "t_park": t_park,
+            "reached": converged,
+            **parking_rule() | {"park_theta": self.theta_parked},
+        }

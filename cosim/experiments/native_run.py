@@ -11,6 +11,7 @@ FMUs are loaded once per process (:func:`cosim.engine.native.shared_master`).
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 
 from cosim.engine.master import COUPLINGS, FMUCallError
 from cosim.engine.native import shared_master
@@ -23,6 +24,7 @@ from cosim.experiments.run import (
     timing,
 )
 from cosim.experiments.scenarios import Scenario
+from cosim.experiments.stopping import parse_stop_on, stop_rule
 from cosim.fmus import default_fmus
 from fmu_controller.vocabulary import CONTROL_NAMES, STATE_NAMES
 
@@ -36,9 +38,11 @@ def run_scenario_native(
     controller_fmu: str | os.PathLike | None = None,
     plant_fmu: str | os.PathLike | None = None,
     coupling: str = COUPLINGS[0],
+    stop_on: Sequence[str] | str = (),
 ) -> RunResult:
     """Co-simulate a scenario with the native master; as ``run_scenario`` for sweeps
-    (``coupling``: the coupling order, :class:`~cosim.engine.master.Timing`).
+    (``coupling``: the coupling order, :class:`~cosim.engine.master.Timing`; ``stop_on``:
+    the stop rules, evaluated in C, the same point and rows as the fmpy master).
 
     Returns
     -------
@@ -54,16 +58,20 @@ def run_scenario_native(
     fmus = {} if controller_fmu and plant_fmu else default_fmus()
     ctl = controller_fmu or fmus["controller"]
     plt = plant_fmu or fmus["plant"]
+    stop_on = parse_stop_on(stop_on)
     master = shared_master(ctl, plt, RECORDED)
     try:
         cosim = master.run(
             timing(scenario, coupling=coupling),
             controller_values=controller_values(scenario),
             plant_values=plant_values(scenario),
+            stop=stop_rule(scenario, stop_on),
         )
     except FMUCallError as exc:
         if exc.result is None:  # refused before the run started
             raise
         cosim = exc.result
-    summary = run_summary(scenario, cosim, fmus={"controller": str(ctl), "plant": str(plt)})
+    summary = run_summary(
+        scenario, cosim, fmus={"controller": str(ctl), "plant": str(plt)}, stop_on=stop_on
+    )
     return RunResult(scenario, cosim, summary, run_label(scenario))

@@ -52,6 +52,7 @@ from cosim.engine.results import write_json
 from cosim.engine.timing import COUPLINGS  # not from .master: that imports fmpy
 from cosim.experiments.metrics import SUMMARY_KEYS
 from cosim.experiments.scenarios import Scenario, load_scenario
+from cosim.experiments.stopping import parse_stop_on
 from fmu_controller.settings import DEFAULT_SETTINGS, OPTIONS, SETTING, SETTINGS
 from fmu_controller.vocabulary import EXAMPLES, MODES
 
@@ -105,6 +106,8 @@ class RunConfig:
     coupling: str = COUPLINGS[0]  # the master's coupling order (cosim.engine.master)
     rest: bool = False  # continuous: the closed-form braking tail at rest (reference)
     plant_steps: int | None = None  # plant steps per sample (None: plant_steps_per_sample)
+    # stop rules (cosim.experiments.stopping: "violation", "divergence"); sampled runs only
+    stop_on: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -114,6 +117,7 @@ class RunConfig:
                 f"coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}"
             )
         object.__setattr__(self, "settings", setting_changes(dict(self.settings)))
+        object.__setattr__(self, "stop_on", parse_stop_on(self.stop_on))
 
     @classmethod
     def of(cls, scenario: str, **values: Any) -> RunConfig:
@@ -132,7 +136,8 @@ class RunConfig:
 
     def key(self, versions: str = "") -> str:
         """SHA-256 of the configuration, the scenario it resolves to (so an edited
-        scenario file is a new run), the FMU versions and CACHE_VERSION.
+        scenario file is a new run), the FMU versions and CACHE_VERSION. ``stop_on``
+        counts when set (a run without stop rules keeps the key it always had).
 
         A continuous-time reference is cached by content: the resolved scenario, its
         rest option and the version of the Python code it runs (``reference_version``),
@@ -142,7 +147,10 @@ class RunConfig:
         if self.continuous:
             text = json.dumps(["reference", sc, self.rest, reference_version()], sort_keys=True)
         else:
-            text = json.dumps([asdict(self), sc, versions, CACHE_VERSION], sort_keys=True)
+            fields = asdict(self)
+            if not fields["stop_on"]:
+                del fields["stop_on"]
+            text = json.dumps([fields, sc, versions, CACHE_VERSION], sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
     def plant_steps_per_sample(self, Ts: float) -> int:
@@ -216,6 +224,7 @@ class SweepGrid:
     engine: str = ENGINES[0]
     coupling: str = COUPLINGS[0]
     extra: list[RunConfig] = field(default_factory=list)
+    stop_on: tuple[str, ...] = ()
 
     def configs(self) -> list[RunConfig]:
         """The Cartesian product of the axes (the mode and timing, the latency and eps,
@@ -260,6 +269,7 @@ class SweepGrid:
                         self.stop_time,
                         self.engine,
                         self.coupling,
+                        stop_on=() if continuous else tuple(self.stop_on),
                     )
                 )
         return list(dict.fromkeys(out)) + list(self.extra)
@@ -308,6 +318,8 @@ def run_one(
             complete=True,
             error=None,
         )
+        if config.stop_on:  # a continuous-time reference runs to its end
+            row["stopped"] = None
         if record_dir is not None:
             from cosim.experiments.records import record_reference, run_name
 
@@ -322,6 +334,7 @@ def run_one(
         controller_fmu=fmus.get("controller"),
         plant_fmu=fmus.get("plant"),
         coupling=config.coupling,
+        stop_on=config.stop_on,
     )
     s = run.summary
     row.update({k: s[k] for k in SUMMARY_KEYS})
@@ -333,6 +346,8 @@ def run_one(
     row.update(
         steps=s["steps"], wall_time_s=s["wall_time_s"], complete=s["complete"], error=s["error"]
     )
+    if config.stop_on:
+        row["stopped"] = s["stopped"]
     if record_dir is not None:
         from cosim.experiments.records import record_cosim, run_name
 
@@ -348,6 +363,10 @@ def flat_config(config: RunConfig) -> dict[str, Any]:
         values["Ts"] = 0.0
     row = {"scenario": config.scenario, **values} | asdict(config)
     del row["settings"], row["continuous"]
+    if config.stop_on:  # a column only when set: rows without stop rules are as they were
+        row["stop_on"] = ",".join(config.stop_on)
+    else:
+        del row["stop_on"]
     ic = row.pop("initial_state")
     for name, value in zip(("x0", "y0", "theta0", "v0", "omega0"), ic or (None,) * 5, strict=True):
         row[name] = value

@@ -17,6 +17,10 @@ from cosim.reports.plots import Trace, save_figures
 def write_run(out_dir: str | os.PathLike, run: RunResult, figures: bool = True) -> dict[str, Path]:
     """Write ``result.csv``, ``summary.json`` and (optionally) the figures, atomically.
 
+    A run streamed into ``out_dir`` (``run_scenario(out_dir=...)``) already wrote its
+    ``result.csv``; a streamed run too long to keep in memory (``RunResult.whole``) gets
+    no figures.
+
     Returns
     -------
     dict
@@ -24,8 +28,10 @@ def write_run(out_dir: str | os.PathLike, run: RunResult, figures: bool = True) 
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Path] = {"csv": run.cosim.write_csv(out / "result.csv")}
-    if figures and len(run.cosim) > 1:
+    csv = out / "result.csv"
+    streamed = run.streamed is not None and run.streamed.resolve() == csv.resolve()
+    paths: dict[str, Path] = {"csv": csv if streamed else run.cosim.write_csv(csv)}
+    if figures and run.whole and len(run.cosim) > 1:
         paths |= save_figures_atomically(
             [run], run.scenario, out, title=f"{run.scenario.name}, {run.label} (co-simulation)"
         )

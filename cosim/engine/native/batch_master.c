@@ -25,6 +25,19 @@
  * Clock (spec->clock_ns), as Timing.clock: t_n = t0 + n h and steps h, or libcosim's
  * integer nanoseconds T_n = T0 + n H, passed as T_n / 1e9 with steps t_{n+1} - t_n.
  *
+ * Stop rule (spec->n_stop conditions, cosim/engine/stop.py): after the plant's row of t_n
+ * is recorded, each condition's polynomial is evaluated on the recorded row of its side,
+ * term by term and left to right as the Python master does (t = c, t = t * a, t = t * b;
+ * acc = t_0, acc = acc + t_j), and compared ("<=": holds unless acc > threshold; ">":
+ * holds unless acc <= threshold). At the first t_n where one holds the run ends there
+ * (no doStep), nb_outcome.stopped = 1 + the index of the first condition that holds.
+ *
+ * Streaming: the recording buffers hold spec->capacity rows. When they are full, the
+ * caller's spec->flush(ctx, rows) takes them (a nonzero return aborts the run:
+ * nb_outcome.aborted) and the next rows start at row 0 again; nb_outcome.base is the
+ * communication point of row 0 when nb_run returns (rows base .. rows - 1 are in the
+ * buffers for the caller to take).
+ *
  * Errors: every FMI status is checked. Warning is counted; Discard, Error, Fatal (or
  * anything else) stop the run, and nb_outcome names the participant, the function, the
  * time and the status. The FMU's log messages (the logger callback, formatted with
@@ -59,8 +72,11 @@ typedef struct {
     const double *set_value;
     int n_rec;
     const unsigned *rec_vr;
-    double *rec; /* (N + 1) x n_rec, row-major */
+    double *rec; /* capacity x n_rec, row-major (spec->capacity) */
 } nb_side;
+
+/* Takes the first `rows` rows of the recording buffers; nonzero aborts the run. */
+typedef int (*nb_flush)(void *ctx, long rows);
 
 typedef struct {
     double t0, h;
@@ -74,6 +90,18 @@ typedef struct {
     int n_p2c; /* plant output p_out[k] -> controller input c_in[k] */
     const unsigned *p_out, *c_in;
     nb_side controller, plant;
+    /* the stop rule: condition k reads the recorded row of side stop_side[k] (0 controller,
+     * 1 plant), has the terms stop_terms[k] .. stop_terms[k + 1] - 1 and the comparison
+     * stop_op[k] (0 "<=", 1 ">") with stop_threshold[k]; a term is term_coef[j] times the
+     * recorded columns term_a[j] and term_b[j] (-1: none) */
+    int n_stop;
+    const int *stop_side, *stop_op, *stop_terms;
+    const double *stop_threshold;
+    const double *term_coef;
+    const int *term_a, *term_b;
+    long capacity; /* rows of the recording buffers (rec) */
+    nb_flush flush;
+    void *flush_ctx;
 } nb_spec;
 
 typedef struct {
@@ -86,6 +114,9 @@ typedef struct {
     long n_log;    /* messages the failing FMU had logged when it failed */
     double time;
     char function[48];
+    long base;   /* communication point of buffer row 0 at the end */
+    int stopped; /* 0, or 1 + the index of the stop condition that ended the run */
+    int aborted; /* 1 if spec->flush asked to abort the run */
 } nb_outcome;
 
 static void logger(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
@@ -197,20 +228,40 @@ static int initialize(nb_fmu *f, const nb_side *side, int who, double t0, nb_out
     return failed(f, f->fn.exitInit(f->c), who, "fmi2ExitInitializationMode", t0, o);
 }
 
-static int record(nb_fmu *f, const nb_side *side, int who, long n, double t, nb_outcome *o) {
+/* Record the side's variables into buffer row `row`. */
+static int record(nb_fmu *f, const nb_side *side, int who, long row, double t, nb_outcome *o) {
     if (!side->n_rec) return 0;
     return failed(f, f->fn.getReal(f->c, side->rec_vr, (size_t)side->n_rec,
-                                   side->rec + n * side->n_rec),
+                                   side->rec + row * side->n_rec),
                   who, "fmi2GetReal", t, o);
 }
 
-static int read_controller(nb_fmu *ctl, const nb_spec *sp, long n, double t, double *u,
+/* 1 + the index of the first stop condition holding on buffer row `row`, or 0. */
+static int stop_hit(const nb_spec *sp, long row) {
+    for (int k = 0; k < sp->n_stop; k++) {
+        const nb_side *side = sp->stop_side[k] ? &sp->plant : &sp->controller;
+        const double *values = side->rec + row * side->n_rec;
+        double acc = 0.0;
+        for (int j = sp->stop_terms[k]; j < sp->stop_terms[k + 1]; j++) {
+            double term = sp->term_coef[j];
+            if (sp->term_a[j] >= 0) term = term * values[sp->term_a[j]];
+            if (sp->term_b[j] >= 0) term = term * values[sp->term_b[j]];
+            acc = j == sp->stop_terms[k] ? term : acc + term;
+        }
+        if (sp->stop_op[k] == 0 ? !(acc > sp->stop_threshold[k])
+                                : !(acc <= sp->stop_threshold[k]))
+            return k + 1;
+    }
+    return 0;
+}
+
+static int read_controller(nb_fmu *ctl, const nb_spec *sp, long row, double t, double *u,
                            nb_outcome *o) {
     if (sp->n_c2p &&
         failed(ctl, ctl->fn.getReal(ctl->c, sp->c_out, (size_t)sp->n_c2p, u), 0, "fmi2GetReal",
                t, o))
         return 1;
-    return record(ctl, &sp->controller, 0, n, t, o);
+    return record(ctl, &sp->controller, 0, row, t, o);
 }
 
 static int set_controller(nb_fmu *ctl, const nb_spec *sp, double t, const double *y,
@@ -226,11 +277,21 @@ static double time_at(const nb_spec *sp, long n) {
     return sp->t0 + (double)n * sp->h;
 }
 
-/* The coupling loop (file comment); 1 if a call failed. */
+/* The coupling loop (file comment); 1 if a call failed or the flush aborted the run. */
 static int loop(nb_fmu *ctl, nb_fmu *plt, const nb_spec *sp, double *y, double *fifo,
                 const double *zeros, nb_outcome *o) {
     const long lat = sp->latency, slots = sp->latency + 1;
     for (long n = 0; n <= sp->n_steps; n++) {
+        long row = n - o->base;
+        if (row == sp->capacity) { /* the buffers are full: the caller takes them */
+            if (sp->flush && sp->flush(sp->flush_ctx, sp->capacity)) {
+                o->failed = 1;
+                o->aborted = 1;
+                return 1;
+            }
+            o->base = n;
+            row = 0;
+        }
         const double t = time_at(sp, n);
         const double step = sp->clock_ns ? time_at(sp, n + 1) - t : sp->h;
         double *u = fifo + (n % slots) * sp->n_c2p;
@@ -241,16 +302,18 @@ static int loop(nb_fmu *ctl, nb_fmu *plt, const nb_spec *sp, double *y, double *
                    t, o))
             return 1;
         if (sp->coupling == 1 && n > 0) {
-            if (read_controller(ctl, sp, n, t, u, o) || set_controller(ctl, sp, t, y, o)) return 1;
-        } else if (set_controller(ctl, sp, t, y, o) || read_controller(ctl, sp, n, t, u, o)) {
+            if (read_controller(ctl, sp, row, t, u, o) || set_controller(ctl, sp, t, y, o))
+                return 1;
+        } else if (set_controller(ctl, sp, t, y, o) || read_controller(ctl, sp, row, t, u, o)) {
             return 1;
         }
         if (sp->n_c2p &&
             failed(plt, plt->fn.setReal(plt->c, sp->p_in, (size_t)sp->n_c2p, applied), 1,
                    "fmi2SetReal", t_applied, o))
             return 1;
-        if (record(plt, &sp->plant, 1, n, t, o)) return 1;
+        if (record(plt, &sp->plant, 1, row, t, o)) return 1;
         o->rows = n + 1;
+        if (sp->n_stop && (o->stopped = stop_hit(sp, row)) != 0) return 0;
         if (n < sp->n_steps) {
             if (failed(ctl, ctl->fn.doStep(ctl->c, t, step, fmi2True), 0, "fmi2DoStep", t, o))
                 return 1;
@@ -302,8 +365,11 @@ int nb_run(nb_fmu *ctl, nb_fmu *plt, const nb_spec *sp, nb_outcome *o) {
         stop = loop(ctl, plt, sp, y, fifo, zeros, o);
     }
     /* no fmi2Terminate for the FMU that failed (nor for any after Fatal) */
-    release(ctl, !(o->failed && (o->who == 0 || o->status == fmi2Fatal)));
-    release(plt, !(o->failed && (o->who == 1 || o->status == fmi2Fatal)));
+    {
+        const int call_failed = o->failed && !o->aborted;
+        release(ctl, !(call_failed && (o->who == 0 || o->status == fmi2Fatal)));
+        release(plt, !(call_failed && (o->who == 1 || o->status == fmi2Fatal)));
+    }
     free(fifo);
     free(zeros);
     free(y);

@@ -5,8 +5,11 @@
 (:meth:`NativeMaster.run`), each with the coupling orders, the timing and the errors of
 :func:`cosim.engine.master.cosimulate`: same connections by name, same ``Ts`` handling,
 the same :class:`~cosim.engine.master.FMUCallError` (text, ``messages``, partial
-``result``). Only the requested Real variables are recorded (``record``; default: every
-Real input, output and local of both FMUs), one row per communication point, in the
+``result``), the same stop rules (:mod:`cosim.engine.stop`, evaluated in C on the recorded
+rows: both masters stop at the same point) and the same streaming (``sink``: the C loop
+records into buffers of ``chunk_rows`` rows and hands each full one to Python). Only the
+requested Real variables are recorded (``record``; default: every Real input, output and
+local of both FMUs), one row per communication point, in the
 :class:`~cosim.engine.results.CosimResult` columns of the Python master.
 
 :func:`shared_master` keeps one master per FMU pair and per process, so a worker that
@@ -30,17 +33,27 @@ import numpy as np
 from fmpy import extract, read_model_description
 
 from cosim.engine.master import (
+    CHUNK_ROWS,
     CLOCKS,
     STATUS,
     CosimError,
     FMUCallError,
     FMULoadError,
+    RunInterrupted,
     Timing,
     TimingError,
     connections,
 )
 from cosim.engine.native.build import library
-from cosim.engine.results import TIME, CosimResult, structured
+from cosim.engine.results import (
+    TIME,
+    CosimResult,
+    Sink,
+    concatenate,
+    deferred_interrupt,
+    structured,
+)
+from cosim.engine.stop import OPS, PARTICIPANTS, StopRule, check_variables
 
 #: The coupling orders of the C loop, by the names of ``Timing.coupling``.
 COUPLING_CODES = {"gauss-seidel": 0, "jacobi": 1}
@@ -50,6 +63,8 @@ _SET_TYPES = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
 _UINTS = ctypes.POINTER(ctypes.c_uint)
 _INTS = ctypes.POINTER(ctypes.c_int)
 _DOUBLES = ctypes.POINTER(ctypes.c_double)
+#: nb_flush: int (*)(void *ctx, long rows)
+_FLUSH = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_long)
 
 
 class _Side(ctypes.Structure):
@@ -85,6 +100,17 @@ class _Spec(ctypes.Structure):
         ("c_in", _UINTS),
         ("controller", _Side),
         ("plant", _Side),
+        ("n_stop", ctypes.c_int),
+        ("stop_side", _INTS),
+        ("stop_op", _INTS),
+        ("stop_terms", _INTS),
+        ("stop_threshold", _DOUBLES),
+        ("term_coef", _DOUBLES),
+        ("term_a", _INTS),
+        ("term_b", _INTS),
+        ("capacity", ctypes.c_long),
+        ("flush", _FLUSH),
+        ("flush_ctx", ctypes.c_void_p),
     ]
 
 
@@ -99,6 +125,9 @@ class _Outcome(ctypes.Structure):
         ("n_log", ctypes.c_long),
         ("time", ctypes.c_double),
         ("function", ctypes.c_char * 48),
+        ("base", ctypes.c_long),
+        ("stopped", ctypes.c_int),
+        ("aborted", ctypes.c_int),
     ]
 
 
@@ -312,13 +341,18 @@ class NativeMaster:
         *,
         controller_values: Mapping[str, float | int | bool] | None = None,
         plant_values: Mapping[str, float | int | bool] | None = None,
+        stop: StopRule | None = None,
+        sink: Sink | None = None,
+        chunk_rows: int = CHUNK_ROWS,
     ) -> CosimResult:
-        """One co-simulation, as :func:`cosim.engine.master.cosimulate`.
+        """One co-simulation, as :func:`cosim.engine.master.cosimulate` (``stop``,
+        ``sink`` and ``chunk_rows`` as there; a stop rule reads recorded variables only).
 
         Returns
         -------
         CosimResult
-            ``time`` and the recorded columns at t_0 .. t_N.
+            ``time`` and the recorded columns at t_0 .. t_N (none with a sink), or up to
+            the point a stop rule ended the run (``stopped``).
 
         Raises
         ------
@@ -330,6 +364,8 @@ class NativeMaster:
             If an FMU call returns an error status; ``exc.result`` holds the points
             recorded before it when the loop had started (None if the initialization
             failed), exactly as the Python master.
+        RunInterrupted
+            On Ctrl-C noticed when a block of rows is handed over.
         """
         wall_start = time.perf_counter()
         ctl, plt = self.controller, self.plant
@@ -338,16 +374,24 @@ class NativeMaster:
             raise TimingError(
                 f"the native master has no coupling {timing.coupling!r} or clock {timing.clock!r}"
             )
+        if chunk_rows < 1:
+            raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+        rule = stop if stop else None
+        if rule is not None:
+            for f in (ctl, plt):
+                check_variables(rule, f.name, f.label, self.record[f.name])
         cvalues = dict(controller_values or {})
         pvalues = dict(plant_values or {})
-        rows = timing.n_steps + 1
+        capacity = min(timing.n_steps + 1, chunk_rows)
         keep: list[Any] = []  # arrays the C side points into, alive until it returns
         sides = []
+        bufs = []
         for f, values in ((ctl, cvalues), (plt, pvalues)):
             types, vrs, numbers = f.values(values)
             rec_vr = f.vrs(self.record[f.name])
-            buf = np.zeros((rows, len(rec_vr)), dtype=np.float64)
+            buf = np.zeros((capacity, len(rec_vr)), dtype=np.float64)
             keep += [types, vrs, numbers, rec_vr, buf]
+            bufs.append(buf)
             sides.append(
                 _Side(
                     f.name.encode(),
@@ -366,6 +410,32 @@ class NativeMaster:
         c_out, p_in = ctl.vrs([a for a, _ in c2p]), plt.vrs([b for _, b in c2p])
         p_out, c_in = plt.vrs([a for a, _ in p2c]), ctl.vrs([b for _, b in p2c])
         keep += [c_out, p_in, p_out, c_in]
+        stop_arrays = self._stop_arrays(rule)
+        keep += stop_arrays
+        collected: list[np.ndarray] = []
+        emit: Sink = collected.append if sink is None else sink
+        state = {"emitted": 0, "pending": None}
+
+        def block(count: int) -> np.ndarray:
+            start = state["emitted"]
+            columns = {TIME: timing.grid(start + count, start)}
+            for f, buf in ((ctl, bufs[0]), (plt, bufs[1])):
+                for j, name in enumerate(self.record[f.name]):
+                    columns[f"{f.name}.{name}"] = buf[:count, j]
+            return structured(columns)
+
+        def flush(_ctx: int, count: int) -> int:
+            try:
+                with deferred_interrupt():  # the block is handed over whole, or not at all
+                    data = block(count)
+                    state["emitted"] += count
+                    emit(data)
+                return 0
+            except BaseException as exc:  # noqa: BLE001 - Ctrl-C above all: end the run
+                state["pending"] = exc
+                return 1
+
+        flush_fn = _FLUSH(flush)
         spec = _Spec(
             timing.start_time,
             timing.step_size,
@@ -383,21 +453,28 @@ class NativeMaster:
             c_in.ctypes.data_as(_UINTS),
             sides[0],
             sides[1],
+            len(rule.conditions) if rule is not None else 0,
+            *(a.ctypes.data_as(_INTS if a.dtype == np.intc else _DOUBLES) for a in stop_arrays),
+            capacity,
+            flush_fn,
+            None,
         )
         outcome = _Outcome()
         loop_start = time.perf_counter()
         self._lib.nb_run(ctl.handle, plt.handle, ctypes.byref(spec), ctypes.byref(outcome))
         loop_time = time.perf_counter() - loop_start
-        error = self._error(outcome, cvalues, pvalues, timing)
         done = int(outcome.rows)
-        columns = {TIME: timing.grid(done)}
-        for f, buf in ((ctl, keep[4]), (plt, keep[9])):
-            for j, name in enumerate(self.record[f.name]):
-                columns[f"{f.name}.{name}"] = buf[:done, j]
+        pending = state["pending"]
+        error = None if outcome.aborted else self._error(outcome, cvalues, pvalues, timing)
+        if outcome.phase >= 3 and done > state["emitted"]:
+            emit(block(done - state["emitted"]))
+            state["emitted"] = done
+        stopped = rule.conditions[outcome.stopped - 1].reason if outcome.stopped else None
         info = {
             **timing.as_dict(),
             "steps": max(done - 1, 0),
             "stop_time": timing.time(max(done - 1, 0)),
+            "rows": done,
             "controller": ctl.label,
             "plant": plt.label,
             "connections": {k: [f"{a} -> {b}" for a, b in v] for k, v in self.links.items()},
@@ -406,18 +483,46 @@ class NativeMaster:
             "engine": "native",
             "wall_time_s": time.perf_counter() - wall_start,
         }
+        if stopped is not None:
+            info["stopped"] = stopped
         if error is not None and outcome.phase < 3:
             raise error
+        if pending is not None and not isinstance(pending, KeyboardInterrupt):
+            raise pending  # the sink failed
         result = CosimResult(
-            structured(columns),
-            complete=error is None,
-            error=None if error is None else str(error),
+            concatenate(collected) if sink is None and collected else block(0),
+            complete=error is None and stopped is None and pending is None,
+            error="interrupted" if pending is not None else None if error is None else str(error),
             info=info,
+            stopped=stopped,
         )
+        if pending is not None:
+            raise RunInterrupted(result) from pending
         if error is not None:
             error.result = result
             raise error
         return result
+
+    def _stop_arrays(self, rule: StopRule | None) -> list[np.ndarray]:
+        """The stop rule as the C arrays of nb_spec: stop_side, stop_op, stop_terms,
+        stop_threshold, term_coef, term_a, term_b (columns of the recorded rows)."""
+        conditions = rule.conditions if rule is not None else ()
+        column = {f: {n: j for j, n in enumerate(self.record[f])} for f in PARTICIPANTS}
+        side, op, first, threshold, coef, a, b = [], [], [0], [], [], [], []
+        for c in conditions:
+            side.append(PARTICIPANTS.index(c.participant))
+            op.append(OPS.index(c.op))
+            threshold.append(c.threshold)
+            for k, names in c.terms:
+                cols = [column[c.participant][n] for n in names] + [-1, -1]
+                coef.append(k)
+                a.append(cols[0])
+                b.append(cols[1])
+            first.append(len(coef))
+        ints = [np.ascontiguousarray(x or [0], dtype=np.intc) for x in (side, op, first)]
+        reals = [np.ascontiguousarray(x or [0.0], dtype=np.float64) for x in (threshold, coef)]
+        terms = [np.ascontiguousarray(x or [0], dtype=np.intc) for x in (a, b)]
+        return [*ints, *reals, *terms]
 
     def _error(
         self,
