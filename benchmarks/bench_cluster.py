@@ -1,18 +1,18 @@
 """Scaling on a dask cluster: median wall time of one plan on 1 worker against 2.
 
-The plan: both examples x nominal, pmn, qp x Ts = 5, 10, 20 ms x d = 0, 1, stop time 4 s
-(36 runs, ``--engine fmpy`` by default). Each setting is one cluster of ``--scheduler local:N``
-(``cosim.experiments.cluster``: N worker processes with one thread each, the FMUs shipped as
-bytes), started and warmed up by a run outside the timing; then every repetition executes the
-whole plan through the study pipeline with an empty cache (``cosim.experiments.pipeline
-.execute``), timed from the call to its return. For reference, the local process pool
-(``--jobs 2``) runs the same plan. The settings take turns within each repetition, so a
-machine's changing load falls on all of them alike. Prints the medians, the runs per second,
-the median time of one run inside its worker (it grows when the cores are shared) and the
-ratio of 1 worker to 2 (the speed-up; at most the number of free cores: the load average is
-printed at the start and the end).
-Run: ``.venv/bin/python benchmarks/bench_cluster.py [REPETITIONS] [--engine native]``
-(default 5 repetitions).
+The plan: both examples x nominal, pmn, qp x Ts = 5, 10, 20 ms x d = 0, 1, stop time 8 s
+(36 runs; ``--engine fmpy`` and ``--stop-time 8`` by default). Each setting is one cluster of
+``--scheduler local:N`` (``cosim.experiments.cluster``: N worker processes with one thread
+each, the FMUs shipped as bytes), started and warmed up by a run outside the timing; then
+every repetition executes the whole plan through the study pipeline with an empty cache
+(``cosim.experiments.pipeline.execute``), timed from the call to its return. For reference,
+the local process pool (``--jobs 2``) runs the same plan. The settings take turns within
+each repetition, so a machine's changing load falls on all of them alike. Prints the
+medians, the runs per second, the median time of one run inside its worker (it grows when
+the cores are shared) and the ratio of 1 worker to 2 (the speed-up; at most the number of
+free cores: the load average is printed at the start and the end).
+Run: ``.venv/bin/python benchmarks/bench_cluster.py [REPETITIONS] [--engine native]
+[--stop-time S]`` (default 5 repetitions).
 """
 
 from __future__ import annotations
@@ -31,9 +31,9 @@ ROOT = Path(__file__).resolve().parents[1]
 FMU_DIR = ROOT / "build" / "fmus"
 
 
-def plan(engine: str) -> Plan:
+def plan(engine: str, stop_time: float) -> Plan:
     configs = [
-        RunConfig.of(sc, controller=ctl, Ts=ts, delay_samples=d, stop_time=4.0, engine=engine)
+        RunConfig.of(sc, controller=ctl, Ts=ts, delay_samples=d, stop_time=stop_time, engine=engine)
         for sc in ("example1", "example2")
         for ctl in ("nominal", "pmn", "qp")
         for ts in (5e-3, 1e-2, 2e-2)
@@ -62,8 +62,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("repetitions", type=int, nargs="?", default=5)
     parser.add_argument("--engine", default="fmpy", choices=("fmpy", "native"))
+    parser.add_argument("--stop-time", type=float, default=8.0)
     args = parser.parse_args()
-    the_plan = plan(args.engine)
+    the_plan = plan(args.engine, args.stop_time)
     n = len(the_plan.configs)
     print(
         f"{n} runs per repetition, engine {args.engine}, {os.cpu_count()} cores, load average "
