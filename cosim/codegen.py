@@ -10,7 +10,9 @@ files, each with a "do not edit" banner:
   ``config.h``, ``variables.c`` and the model's generated sources (the controller's
   ``params.{c,h}``, a plant's ``model.c`` translated from its ``.mo`` file); the FMI 3
   builds of ``cosim.fmus.FMI3_MODELS`` in ``generated/fmi3/``: the files that differ from
-  the FMI 2 build's (``modelDescription.xml``, ``buildDescription.xml``, ``config.h``).
+  the FMI 2 build's (``modelDescription.xml``, ``buildDescription.xml``, ``config.h``); an
+  FMI 3 model without an FMI 2 build (the clocked controller, ``generated/fmi3-clocked/``)
+  all but its generated sources (which are the FMI 2 model's).
 
 The FMU build renders the files of the second kind itself (they can never be stale in an
 FMU); the committed copies are for review and for building without Python, and the tests
@@ -50,6 +52,11 @@ def fmu_files() -> dict[Path, str]:
                 for f, text in generated_files(fmi3_spec()).items()
                 if fmi2.get(f) != text
             }
+    for name, (spec, directory) in FMI3_MODELS.items():  # FMI 3 only (the clocked controller)
+        if name not in MODELS:
+            model = spec()
+            rendered = generated_files(model).items()
+            files |= {directory / f: t for f, t in rendered if f not in model.generated_sources}
     return files
 
 

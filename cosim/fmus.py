@@ -36,6 +36,10 @@ FMI3_MODELS: dict[str, tuple[Callable[[], ModelSpec], Path]] = {
         for name in plants.PLANT_FILES
     },
     CONTROLLER_FMU: (controller_fmu.controller_spec_fmi3, controller_fmu.GENERATED_DIR / "fmi3"),
+    controller_fmu.CLOCKED_IDENTIFIER: (
+        controller_fmu.controller_spec_clocked,
+        controller_fmu.GENERATED_DIR / "fmi3-clocked",
+    ),
 }
 #: Key prefix of the FMI 3 builds in :func:`build_all` and subfolder of the FMU directory.
 FMI3_DIR = "fmi3"

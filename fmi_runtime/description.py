@@ -126,6 +126,19 @@ class Variable:
         return re.sub(r"_+$", "", re.sub(r"\W+", "_", self.name))
 
 
+@dataclass(frozen=True)
+class Clock:
+    """An FMI 3.0 input clock of fixed period (``intervalVariability="fixed"``, FMI 3.0
+    section 2.4.7.4): the importer activates it in Event Mode every ``interval`` seconds,
+    the value of the Real parameter ``interval`` after initialization
+    (``fmi3GetIntervalDecimal``). Every input and output of the model is clocked by it.
+    """
+
+    name: str
+    interval: str
+    description: str = ""
+
+
 @dataclass
 class ModelSpec:
     """Everything needed to assemble one source FMU.
@@ -165,6 +178,10 @@ class ModelSpec:
         2 (FMI 2.0: Co-Simulation, and Model Exchange if ``model_exchange``) or 3 (FMI 3.0
         through the API layer ``fmi3Functions.c``: Co-Simulation, and Model Exchange if
         ``model_exchange``).
+    clock
+        FMI 3 Co-Simulation only: the input :class:`Clock` of a sampled model
+        (``hasEventMode="true"``; ``HAS_CLOCK`` in ``config.h``: the model samples when it
+        ticks, ``fmi_runtime/c/model.h``).
     """
 
     model_identifier: str
@@ -180,6 +197,7 @@ class ModelSpec:
     default_experiment: dict[str, str] = field(default_factory=dict)
     generation_tool: str = "safecosim fmi_runtime"
     fmi_version: int = 2
+    clock: Clock | None = None
 
     @property
     def all_sources(self) -> dict[str, str]:
@@ -225,6 +243,14 @@ class ModelSpec:
             raise ValueError(f"fmi_version must be 2 or 3, got {self.fmi_version!r}")
         if self.fmi_version == 3 and "time" in by_name:
             raise ValueError("FMI 3: the name time is the independent variable's")
+        if self.clock is not None:
+            interval = by_name.get(self.clock.interval)
+            if self.fmi_version != 3 or self.model_exchange:
+                raise ValueError("a clock needs FMI 3 Co-Simulation only")
+            if interval is None or interval.type != "Real" or interval.causality != "parameter":
+                raise ValueError(f"clock interval {self.clock.interval}: no Real parameter")
+            if self.clock.name in by_name or self.clock.name == "time":
+                raise ValueError(f"clock name {self.clock.name} is a variable's")
 
     def source_names(self) -> list[str]:
         """The C files the FMU compiles: the runtime's, then the model's."""
@@ -241,6 +267,10 @@ class ModelSpec:
         base = {"Real": 1, "Integer": 1 + count["Real"]}
         base["Boolean"] = base["Integer"] + count["Integer"]
         return {v.name: base[v.type] + refs[v.name] for v in self.variables}
+
+    def fmi3_clock_reference(self) -> int:
+        """The FMI 3.0 value reference of the clock: after every other variable."""
+        return 1 + len(self.variables)
 
 
 def parse_unit(unit: str) -> dict[str, int] | None:
@@ -445,7 +475,8 @@ def render_model_description_fmi3(spec: ModelSpec, token: str) -> str:
         ),
         f'  <CoSimulation modelIdentifier="{spec.model_identifier}" '
         'canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" '
-        'canSerializeFMUState="true" hasEventMode="false" providesIntermediateUpdate="false"/>',
+        f'canSerializeFMUState="true" hasEventMode="{str(spec.clock is not None).lower()}" '
+        'providesIntermediateUpdate="false"/>',
         *_units_categories_experiment(spec),
         "  <ModelVariables>",
         '    <Float64 name="time" valueReference="0" causality="independent" '
@@ -472,7 +503,16 @@ def render_model_description_fmi3(spec: ModelSpec, token: str) -> str:
             attrs.append(f'max="{_format_real(v.max)}"')
         if v.derivative_of:
             attrs.append(f'derivative="{refs[v.derivative_of]}"')
+        if spec.clock is not None and v.causality in ("input", "output"):
+            attrs.append(f'clocks="{spec.fmi3_clock_reference()}"')
         lines.append(f"    <{FMI3_TYPES[v.type]} {' '.join(attrs)}/>")
+    if spec.clock is not None:
+        lines.append(
+            f"    <Clock name={quoteattr(spec.clock.name)} "
+            f'valueReference="{spec.fmi3_clock_reference()}" causality="input" '
+            f'variability="discrete" description={quoteattr(spec.clock.description)} '
+            'intervalVariability="fixed"/>'
+        )
     lines += ["  </ModelVariables>", "  <ModelStructure>"]
     lines += [
         _fmi3_unknown("Output", refs, v, v.dependencies)
@@ -483,9 +523,11 @@ def render_model_description_fmi3(spec: ModelSpec, token: str) -> str:
         _fmi3_unknown("ContinuousStateDerivative", refs, d, d.dependencies)
         for _, d in spec.states()
     ]
+    clocked = spec.clock is not None  # clocked variables are no initial unknowns
     lines += [
         _fmi3_unknown("InitialUnknown", refs, v, v.initial_dependencies)
         for v in initial_unknowns(spec)
+        if not (clocked and v.causality in ("input", "output"))
     ]
     lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
@@ -529,6 +571,16 @@ def render_config_header(spec: ModelSpec, guid: str) -> str:
         f"#define HAS_MODEL_EXCHANGE {int(spec.model_exchange)}",
         f"#define HAS_DO_STEP {int(spec.custom_do_step)}",
         *([f"#define FMI_VERSION {spec.fmi_version}"] if spec.fmi_version != 2 else []),
+        *(
+            [
+                "#define HAS_CLOCK 1",
+                f"#define VR3_CLOCK {spec.fmi3_clock_reference()} /* Clock {spec.clock.name} */",
+                "#define CLOCK_INTERVAL_VR VR_"
+                + next(v.c_name for v in spec.variables if v.name == spec.clock.interval),
+            ]
+            if spec.clock is not None
+            else []
+        ),
         "",
     ]
     for v in spec.variables:

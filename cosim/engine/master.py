@@ -148,9 +148,11 @@ from cosim.engine.errors import (
 from cosim.engine.participants import (
     FMU_CLASSES,
     FMI2Slave,
+    FMI3ClockedSlave,
     FMI3Slave,
     FMUSlave,
     Slave,
+    has_input_clock,
     read_description,
 )
 from cosim.engine.results import (
@@ -179,6 +181,7 @@ __all__ = [
     "STATUS",
     "CosimError",
     "FMI2Slave",
+    "FMI3ClockedSlave",
     "FMI3Slave",
     "FMUCallError",
     "FMULoadError",
@@ -229,6 +232,8 @@ def open_slave(spec: Slave | str | Path, name: str) -> Slave:
     path = Path(spec)
     md = read_description(path, name)
     cls = FMU_CLASSES.get(md.fmiVersion)
+    if cls is FMI3Slave and has_input_clock(md):
+        cls = FMI3ClockedSlave
     if cls is None:
         raise FMULoadError(
             f"{name} FMU {path} has fmiVersion {md.fmiVersion}; supported: "

@@ -572,7 +572,137 @@ class FMI3Slave(FMUSlave):
             )
 
 
-#: The participant class of each supported ``fmiVersion``.
+class FMI3ClockedSlave(FMI3Slave):
+    """An FMI 3.0 Co-Simulation FMU with one input clock (``hasEventMode="true"``), run in
+    event mode: the controller that samples when its clock ticks
+    (``SafetyControllerClocked``, docs/controller-fmu.md).
+
+    What differs from :class:`FMI3Slave` (FMI 3.0 section 4.2, "Co-Simulation with event
+    mode", and 2.2.8, "Clocks"):
+
+    - ``fmi3InstantiateCoSimulation`` with ``eventModeUsed = true``; after
+      ``fmi3ExitInitializationMode`` the FMU is in Event Mode;
+    - the clock's interval: the ``intervalDecimal`` attribute of a constant clock, or
+      ``fmi3GetIntervalDecimal`` after initialization for a fixed one; it must be an integer
+      number K of communication steps (else :class:`TimingError`), and the clock ticks at
+      every K-th point t_n, n = 0, K, 2K, ...;
+    - at a tick, :meth:`set_inputs` enters Event Mode (``fmi3EnterEventMode``, except right
+      after initialization), activates the clock (``fmi3SetClock``), sets the clocked inputs
+      and calls ``fmi3UpdateDiscreteStates`` until no update is needed; the outputs are then
+      read in Event Mode (Gauss-Seidel) and :meth:`do_step` returns to Step Mode
+      (``fmi3EnterStepMode``) before ``fmi3DoStep``. Between ticks the clocked inputs are not
+      set (the FMU holds its sample).
+
+    Under Gauss-Seidel the loop equals the plain controller's (whose samples are due at the
+    same points). Under Jacobi the outputs read at a tick come before it (those of the last
+    tick); with K = 1 that is the plain controller's Jacobi loop too.
+    """
+
+    def __init__(self, path: str | Path, name: str, model_description: Any = None) -> None:
+        super().__init__(path, name, model_description)
+        clocks = [v for v in self.model_description.modelVariables if v.type == "Clock"]
+        if (
+            len(clocks) != 1
+            or clocks[0].causality != "input"
+            or clocks[0].intervalVariability not in ("constant", "fixed")
+        ):
+            self.close()
+            found = ", ".join(f"{c.name} ({c.causality}, {c.intervalVariability})" for c in clocks)
+            raise FMULoadError(
+                f"{self.label}: only one input clock of constant or fixed interval is "
+                f"supported, found {found}"
+            )
+        self.clock = clocks[0]
+        self._event_mode = False
+        self.ticks_every = 1
+
+    def _instantiate(self) -> None:
+        def logger(env, status, category, message):  # noqa: ARG001
+            self._log(status, message.decode("utf-8", "replace") if message else "")
+
+        self.fmu.instantiate(eventModeUsed=True, logMessage=logger)
+
+    def setup(self, start_time: float, values: Mapping[str, float | int | bool]) -> None:
+        super().setup(start_time, values)
+        self._event_mode = True  # after fmi3ExitInitializationMode with eventModeUsed
+        self._start_time = start_time
+
+    def interval(self) -> float:
+        """The clock's interval (s): its ``intervalDecimal`` or ``fmi3GetIntervalDecimal``."""
+        if self.clock.intervalVariability == "constant":
+            return float(self.clock.intervalDecimal)
+        from fmpy.fmi3 import fmi3Float64, fmi3IntervalQualifier, fmi3ValueReference
+
+        vr = (fmi3ValueReference * 1)(self.clock.valueReference)
+        value, qualifier = (fmi3Float64 * 1)(), (fmi3IntervalQualifier * 1)()
+        call = partial(self.fmu.fmi3GetIntervalDecimal, self._c, vr, 1, value, qualifier)
+        self._checked("fmi3GetIntervalDecimal", self._start_time, call)
+        return float(value[0])
+
+    def bind(self, rows: int, first_reals: Sequence[str], timing: Timing) -> None:
+        from cosim.engine.errors import TimingError
+        from cosim.engine.timing import MULTIPLE_RTOL
+
+        super().bind(rows, first_reals, timing)
+        interval = self.interval()
+        ratio = interval / timing.step_size
+        k = round(ratio)
+        if k < 1 or abs(ratio - k) > MULTIPLE_RTOL * ratio:
+            raise TimingError(
+                f"{self.label}: its clock {self.clock.name} ticks every {interval:g} s, not "
+                f"a whole number of communication steps h = {timing.step_size:g} s"
+            )
+        self.ticks_every = k
+        from fmpy.fmi3 import fmi3Clock
+
+        self._tick = (fmi3Clock * 1)(True)
+        self._clock_vr = (ctypes.c_uint * 1)(self.clock.valueReference)
+        self._times = timing
+
+    def _fmi3(self, function: str, t: float, *args: Any) -> None:
+        call = partial(getattr(self.fmu, function), self._c, *args)
+        self._checked(function, t, call)
+
+    def set_inputs(self, row: int) -> None:
+        """At a tick (``row`` a multiple of ``ticks_every``): Event Mode, the clock, the
+        clocked inputs, ``fmi3UpdateDiscreteStates``; else nothing."""
+        if row < 0 or row % self.ticks_every:
+            return
+        t = self._times.time(row)
+        if not self._event_mode:
+            self._fmi3("fmi3EnterEventMode", t)
+            self._event_mode = True
+        self._fmi3("fmi3SetClock", t, self._clock_vr, 1, self._tick)
+        super().set_inputs(row)
+        for _ in range(100):
+            needs_update, terminate, *_ = self.fmu.updateDiscreteStates()
+            if terminate:
+                raise FMUCallError(
+                    self.label,
+                    "fmi3UpdateDiscreteStates",
+                    t,
+                    "terminateSimulation = true",
+                    self.messages,
+                )
+            if not needs_update:
+                break
+
+    def do_step(self, t: float, h: float) -> None:
+        if self._event_mode:
+            self._fmi3("fmi3EnterStepMode", t)
+            self._event_mode = False
+        super().do_step(t, h)
+
+
+def has_input_clock(model_description: Any) -> bool:
+    """Whether an FMI 3 model description declares an input clock."""
+    return any(
+        v.type == "Clock" and v.causality == "input" for v in model_description.modelVariables
+    )
+
+
+#: The participant class of each supported ``fmiVersion`` (FMI 3 with an input clock:
+#: :class:`FMI3ClockedSlave`, :func:`has_input_clock`).
 FMU_CLASSES: Mapping[str, type[FMUSlave]] = {"2.0": FMI2Slave, "3.0": FMI3Slave}
 
 

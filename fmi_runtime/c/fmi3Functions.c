@@ -21,9 +21,15 @@
  *     fmi3GetContinuousStateDerivatives (= fmi2GetDerivatives), fmi3GetEventIndicators,
  *     fmi3GetNominalsOfContinuousStates onto their FMI 2 functions; the numbers of states
  *     (NX) and event indicators (none).
- * Offered: Co-Simulation without event mode (hasEventMode="false"), Model Exchange if the
- * model has it, FMU state get/set and serialization. Every other function returns
- * fmi3Error and logs why.
+ *   - a clocked model (HAS_CLOCK: one input clock VR3_CLOCK of fixed interval, the
+ *     parameter CLOCK_INTERVAL_VR): Co-Simulation with event mode only; after
+ *     fmi3ExitInitializationMode and fmi3EnterEventMode the importer sets the clocked
+ *     inputs and the clock (fmi3SetClock: comp->d.clockTicked, the model samples),
+ *     fmi3UpdateDiscreteStates, reads the outputs, fmi3EnterStepMode, fmi3DoStep (which
+ *     commits the sample); fmi3GetIntervalDecimal gives the interval, the shift is 0.
+ * Offered: Co-Simulation without event mode (hasEventMode="false") or, clocked, with it;
+ * Model Exchange if the model has it, FMU state get/set and serialization. Every other
+ * function returns fmi3Error and logs why.
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -73,6 +79,8 @@ typedef struct {
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback logMessage;
     int modelExchange; /* instantiated by fmi3InstantiateModelExchange */
+    int eventMode;     /* HAS_CLOCK: in Event Mode (else Step Mode once initialized) */
+    int intervalRead;  /* HAS_CLOCK: fmi3GetIntervalDecimal was called since initialization */
 } Instance3;
 
 /* fmi2 statuses and fmi3 statuses have the same values (OK .. Fatal). */
@@ -202,12 +210,22 @@ fmi3Instance fmi3InstantiateCoSimulation(
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
     (void)earlyReturnAllowed, (void)requiredIntermediateVariables, (void)intermediateUpdate;
     if (!logMessage) return NULL;
+#if HAS_CLOCK
+    if (!eventModeUsed || nRequiredIntermediateVariables > 0) {
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   "fmi3InstantiateCoSimulation: " MODEL_IDENTIFIER " samples when its input "
+                   "clock ticks, in Event Mode: instantiate it with eventModeUsed = true (and "
+                   "no intermediate variables).");
+        return NULL;
+    }
+#else
     if (eventModeUsed || nRequiredIntermediateVariables > 0) {
         logMessage(instanceEnvironment, fmi3Error, "logStatusError",
                    "fmi3InstantiateCoSimulation: " MODEL_IDENTIFIER " has no event mode and no "
                    "intermediate variables (hasEventMode = false).");
         return NULL;
     }
+#endif
     return instantiate("fmi3InstantiateCoSimulation", fmi2CoSimulation, instanceName,
                        instantiationToken, resourcePath, visible, loggingOn, instanceEnvironment,
                        logMessage);
@@ -265,8 +283,16 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    fmi2Status status;
     CHECK(instance);
-    return S3(fmi2ExitInitializationMode(CORE(instance)));
+    status = fmi2ExitInitializationMode(CORE(instance));
+#if HAS_CLOCK
+    if (status <= fmi2Warning) { /* Co-Simulation with event mode: now in Event Mode */
+        ((Instance3 *)instance)->eventMode = 1;
+        ((Instance3 *)instance)->intervalRead = 0;
+    }
+#endif
+    return S3(status);
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
@@ -276,6 +302,7 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
     CHECK(instance);
+    ((Instance3 *)instance)->eventMode = 0;
     return S3(fmi2Reset(CORE(instance)));
 }
 
@@ -326,6 +353,23 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], 
     return fmi3OK;
 }
 
+#if HAS_CLOCK
+/* A clocked input is set in Event Mode while the clock ticks (or before the simulation runs). */
+static int clockedInputRefused(fmi3Instance instance, const fmi2ValueReference refs[], size_t n) {
+    const Instance3 *inst = (const Instance3 *)instance;
+    if (COMP(instance)->state != STATE_STEP_COMPLETE || (inst->eventMode && COMP(instance)->d.clockTicked))
+        return 0;
+    for (size_t k = 0; k < n; k++) {
+        if (modelRealVariables[refs[k]].causality != CAUSALITY_INPUT) continue;
+        logError(COMP(instance), "fmi3SetFloat64: %s is clocked: set it in Event Mode when the "
+                 "clock ticks (fmi3SetClock), not in %s.", modelRealVariables[refs[k]].name,
+                 inst->eventMode ? "Event Mode before the tick" : "Step Mode");
+        return 1;
+    }
+    return 0;
+}
+#endif
+
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           const fmi3Float64 values[], size_t nValues) {
     fmi2ValueReference *refs;
@@ -334,6 +378,12 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     if (badArrays(instance, "fmi3SetFloat64", vr, nvr, values, nValues)) return fmi3Error;
     refs = coreReferences(instance, "fmi3SetFloat64", KIND_FLOAT64, vr, nvr);
     if (!refs) return fmi3Error;
+#if HAS_CLOCK
+    if (clockedInputRefused(instance, refs, nvr)) {
+        free(refs);
+        return fmi3Error;
+    }
+#endif
     status = fmi2SetReal(CORE(instance), refs, nvr, values);
     free(refs);
     return S3(status);
@@ -415,6 +465,79 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
     return nvr ? refuse(instance, "fmi3SetBinary", "the model has no Binary variable.") : fmi3OK;
 }
 
+#if HAS_CLOCK
+/* 1 if every reference is the clock's (else logged). */
+static int onlyTheClock(fmi3Instance instance, const char *function,
+                        const fmi3ValueReference vr[], size_t nvr, const void *values) {
+    if (nvr > 0 && (!vr || !values)) {
+        logError(COMP(instance), "%s: the arrays must not be NULL.", function);
+        return 0;
+    }
+    for (size_t k = 0; k < nvr; k++) {
+        if (vr[k] != VR3_CLOCK) {
+            logError(COMP(instance), "%s: %u is not a valid value reference of a clock (the "
+                     "clock is %u).", function, (unsigned)vr[k], (unsigned)VR3_CLOCK);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* The interval is known once initialized (intervalVariability = fixed). */
+static int clockRunning(fmi3Instance instance, const char *function) {
+    if (COMP(instance)->state == STATE_STEP_COMPLETE) return 1;
+    logError(COMP(instance), "%s: the clock runs after fmi3ExitInitializationMode only.", function);
+    return 0;
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Clock values[]) {
+    CHECK(instance);
+    (void)vr, (void)values;
+    return nvr ? refuse(instance, "fmi3GetClock", "the clock is an input clock: the importer "
+                        "sets it (fmi3SetClock).")
+               : fmi3OK;
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Clock values[]) {
+    CHECK(instance);
+    if (!onlyTheClock(instance, "fmi3SetClock", vr, nvr, values)) return fmi3Error;
+    if (nvr == 0) return fmi3OK;
+    if (!clockRunning(instance, "fmi3SetClock")) return fmi3Error;
+    if (!((Instance3 *)instance)->eventMode)
+        return refuse(instance, "fmi3SetClock", "a clock ticks in Event Mode only "
+                      "(fmi3EnterEventMode first).");
+    for (size_t k = 0; k < nvr; k++) COMP(instance)->d.clockTicked = values[k] ? 1 : 0;
+    COMP(instance)->d.valuesDirty = 1; /* the outputs of this sample are computed on get */
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, fmi3Float64 intervals[],
+                                  fmi3IntervalQualifier qualifiers[]) {
+    Instance3 *inst = (Instance3 *)instance;
+    CHECK(instance);
+    if (!onlyTheClock(instance, "fmi3GetIntervalDecimal", vr, nvr, intervals)) return fmi3Error;
+    if (nvr > 0 && !qualifiers)
+        return refuse(instance, "fmi3GetIntervalDecimal", "qualifiers must not be NULL.");
+    if (nvr > 0 && !clockRunning(instance, "fmi3GetIntervalDecimal")) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) {
+        intervals[k] = COMP(instance)->d.r[CLOCK_INTERVAL_VR];
+        qualifiers[k] = inst->intervalRead ? fmi3IntervalUnchanged : fmi3IntervalChanged;
+    }
+    if (nvr > 0) inst->intervalRead = 1;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               fmi3Float64 shifts[]) {
+    CHECK(instance);
+    if (!onlyTheClock(instance, "fmi3GetShiftDecimal", vr, nvr, shifts)) return fmi3Error;
+    for (size_t k = 0; k < nvr; k++) shifts[k] = 0.0;
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Clock values[]) {
     CHECK(instance);
@@ -428,6 +551,7 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], si
     (void)vr, (void)values;
     return nvr ? refuse(instance, "fmi3SetClock", "the model has no clock.") : fmi3OK;
 }
+#endif
 
 /* ---- Co-Simulation ---- */
 
@@ -440,6 +564,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     CHECK(instance);
     if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime)
         return refuse(instance, "fmi3DoStep", "the output arguments must not be NULL.");
+#if HAS_CLOCK
+    if (((Instance3 *)instance)->eventMode)
+        return refuse(instance, "fmi3DoStep", "in Event Mode: call fmi3EnterStepMode first.");
+#endif
     status = fmi2DoStep(CORE(instance), currentCommunicationPoint, communicationStepSize,
                         noSetFMUStatePriorToCurrentPoint ? fmi2True : fmi2False);
     *eventHandlingNeeded = false;
@@ -449,9 +577,49 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     return S3(status);
 }
 
+#if HAS_CLOCK
+/* Event Mode <-> Step Mode of Co-Simulation with event mode (FMI 3.0 section 4.2). */
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    CHECK(instance);
+    if (COMP(instance)->state != STATE_STEP_COMPLETE || !((Instance3 *)instance)->eventMode)
+        return refuse(instance, "fmi3EnterStepMode", "only in Event Mode.");
+    ((Instance3 *)instance)->eventMode = 0;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    CHECK(instance);
+    if (COMP(instance)->state != STATE_STEP_COMPLETE || ((Instance3 *)instance)->eventMode)
+        return refuse(instance, "fmi3EnterEventMode", "only in Step Mode.");
+    ((Instance3 *)instance)->eventMode = 1;
+    return fmi3OK;
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsChanged,
+                                    fmi3Boolean *valuesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    CHECK(instance);
+    if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsChanged || !valuesChanged ||
+        !nextEventTimeDefined || !nextEventTime)
+        return refuse(instance, "fmi3UpdateDiscreteStates",
+                      "the output arguments must not be NULL.");
+    if (COMP(instance)->state != STATE_STEP_COMPLETE || !((Instance3 *)instance)->eventMode)
+        return refuse(instance, "fmi3UpdateDiscreteStates", "only in Event Mode.");
+    /* the sample is computed when its outputs are read; the clock is the importer's */
+    *discreteStatesNeedUpdate = false;
+    *terminateSimulation = false;
+    *nominalsChanged = false;
+    *valuesChanged = false;
+    *nextEventTimeDefined = false;
+    *nextEventTime = 0.0;
+    return fmi3OK;
+}
+#else
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
     return refuse(instance, "fmi3EnterStepMode", "there is no event mode (hasEventMode = false).");
 }
+#endif
 
 #if HAS_MODEL_EXCHANGE
 #define ME_ONLY(instance, function)                                                         \
@@ -558,7 +726,7 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *n) {
     *n = NX;
     return fmi3OK;
 }
-#else
+#elif !HAS_CLOCK
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
     return refuse(instance, "fmi3EnterEventMode", "there is no event mode (hasEventMode = false).");
 }
@@ -640,12 +808,16 @@ NOT_PROVIDED(fmi3GetAdjointDerivative, NO_DERIVATIVES, const fmi3ValueReference 
              size_t nSensitivity)
 NOT_PROVIDED0(fmi3EnterConfigurationMode, "there are no structural parameters.")
 NOT_PROVIDED0(fmi3ExitConfigurationMode, "there are no structural parameters.")
+#if !HAS_CLOCK
 NOT_PROVIDED(fmi3GetIntervalDecimal, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
              fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
+#endif
 NOT_PROVIDED(fmi3GetIntervalFraction, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
              fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+#if !HAS_CLOCK
 NOT_PROVIDED(fmi3GetShiftDecimal, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
              fmi3Float64 shifts[])
+#endif
 NOT_PROVIDED(fmi3GetShiftFraction, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
              fmi3UInt64 counters[], fmi3UInt64 resolutions[])
 NOT_PROVIDED(fmi3SetIntervalDecimal, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
@@ -657,11 +829,13 @@ NOT_PROVIDED(fmi3SetShiftDecimal, NO_CLOCKS, const fmi3ValueReference vr[], size
 NOT_PROVIDED(fmi3SetShiftFraction, NO_CLOCKS, const fmi3ValueReference vr[], size_t nvr,
              const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
 NOT_PROVIDED0(fmi3EvaluateDiscreteStates, NO_CLOCKS)
-#if !HAS_MODEL_EXCHANGE
+#if !HAS_MODEL_EXCHANGE && !HAS_CLOCK
 NOT_PROVIDED(fmi3UpdateDiscreteStates, CS_ONLY, fmi3Boolean *discreteStatesNeedUpdate,
              fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsChanged,
              fmi3Boolean *valuesChanged, fmi3Boolean *nextEventTimeDefined,
              fmi3Float64 *nextEventTime)
+#endif
+#if !HAS_MODEL_EXCHANGE
 NOT_PROVIDED0(fmi3EnterContinuousTimeMode, CS_ONLY)
 NOT_PROVIDED(fmi3CompletedIntegratorStep, CS_ONLY, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
              fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)

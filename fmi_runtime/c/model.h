@@ -17,6 +17,12 @@
  *      HAS_DO_STEP (0/1)                       model implements doStep() itself
  *      HAS_CALCULATED_START (0/1, optional)    model implements calculateStartValues()
  *      FMI_VERSION (optional, default 2)       3 for the FMI 3.0 build
+ *      HAS_CLOCK, VR3_CLOCK, CLOCK_INTERVAL_VR (optional, FMI 3 CS only)
+ *                                              an input clock of period
+ *                                              R(CLOCK_INTERVAL_VR): fmi3Functions.c
+ *                                              sets comp->d.clockTicked when it
+ *                                              ticks; a model samples then (and its
+ *                                              doStep clears the flag)
  *      VR_<name>                               value reference of each variable
  *      VR_INTEGRATOR_TOLERANCE (optional)      Real parameter holding the error
  *                                              tolerance of the embedded CS solver
@@ -87,6 +93,9 @@
 #ifndef HAS_CALCULATED_START
 #define HAS_CALCULATED_START 0
 #endif
+#ifndef HAS_CLOCK
+#define HAS_CLOCK 0 /* 1: an FMI 3 input clock (VR3_CLOCK) ticks the model's samples */
+#endif
 
 typedef enum {
     CAUSALITY_PARAMETER,
@@ -134,6 +143,9 @@ typedef struct {
     fmi2Boolean b[ARRAY_SIZE_OR_ONE(N_BOOLEANS)];
     fmi2Real lastStepSize; /* embedded solver: last accepted internal step */
     int valuesDirty;       /* inputs changed since the last calculateValues */
+#if HAS_CLOCK
+    int clockTicked; /* the input clock ticked at time (Event Mode), not yet committed */
+#endif
 #if defined(HAS_MODEL_USER_DATA) && HAS_MODEL_USER_DATA
     ModelUserData user;
 #endif

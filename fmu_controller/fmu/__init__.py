@@ -259,6 +259,36 @@ def controller_spec_fmi3() -> ModelSpec:
     return replace(controller_spec(), fmi_version=3)
 
 
+#: Model identifier of the clocked FMI 3.0 variant and the name of its input clock.
+CLOCKED_IDENTIFIER = "SafetyControllerClocked"
+SAMPLE_CLOCK = "sample"
+
+
+def controller_spec_clocked() -> ModelSpec:
+    """The clocked FMI 3.0 variant (docs/controller-fmu.md, "A clocked FMI 3.0 controller"):
+    the FMI 3 controller with an input clock ``sample`` of period ``Ts`` (Co-Simulation with
+    event mode; it samples when the clock ticks), its inputs (discrete) and outputs clocked by
+    it; the same C files (``HAS_CLOCK`` in ``model.c``)."""
+    from fmi_runtime.description import Clock
+
+    spec = controller_spec_fmi3()
+    inputs = [
+        replace(v, variability="discrete") if v.causality == "input" else v for v in spec.variables
+    ]
+    return replace(
+        spec,
+        model_identifier=CLOCKED_IDENTIFIER,
+        description=spec.description + "; samples when its input clock ticks (FMI 3 clock)",
+        variables=inputs,
+        clock=Clock(
+            SAMPLE_CLOCK,
+            interval="Ts",
+            description="the sample instants t_k = t_start + k Ts: the controller samples "
+            "its inputs and updates its outputs when this clock ticks",
+        ),
+    )
+
+
 def controller_spec_with_starts(
     starts: Mapping[str, float | int | bool], suffix: str, stop_time: float | None = None
 ) -> ModelSpec:

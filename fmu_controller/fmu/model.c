@@ -8,7 +8,8 @@
  *   sample instants t_k = t_start + k Ts; a sample is due at the first communication
  *   point t >= t_k - SAMPLE_TOL Ts; at a due point the inputs give u_k (computed in
  *   calculateValues, i.e. direct feedthrough), the outputs show u_{k-d} (0 while k < d);
- *   doStep commits the sample and advances k.
+ *   doStep commits the sample and advances k. The clocked FMI 3 variant
+ *   (SafetyControllerClocked, HAS_CLOCK) samples instead when its input clock ticks.
  * With the deadlock remedy on the CLF is taken about a target pose, the goal or a detour
  * waypoint (detour.c): its discrete state is advanced at each due sample (pendingTarget)
  * and committed in doStep (target).
@@ -63,8 +64,12 @@ fmi2Status validateParameters(ModelInstance *comp)
 
 static int sampleDue(ModelInstance *comp)
 {
+#if HAS_CLOCK /* the clocked FMI 3 variant: a sample is due when its input clock ticked */
+    return comp->d.clockTicked;
+#else
     const double tk = comp->startTime + comp->d.user.nextSample * R(VR_Ts);
     return comp->d.time >= tk - SAMPLE_TOL * R(VR_Ts);
+#endif
 }
 
 /* held[] is a ring of the last d + 1 committed samples; heldBack(i) = u_{k-i}. */
@@ -176,5 +181,8 @@ fmi2Status doStep(ModelInstance *comp, fmi2Real t, fmi2Real h)
                                          : "the control law ignores B");
     s->wasUnsafe = !s->lastSafe;
     s->nextSample++;
+#if HAS_CLOCK
+    comp->d.clockTicked = 0; /* committed */
+#endif
     return entered || marginLost || relaxedNow ? fmi2Warning : fmi2OK;
 }

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{cd1da497-2117-3561-d628-1d6d5ac78cd9}"
+#define MODEL_GUID "{879334a6-9b94-b8f9-4411-4d028cbcffd3}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

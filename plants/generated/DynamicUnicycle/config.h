@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "DynamicUnicycle"
-#define MODEL_GUID "{a82d802f-b45e-9161-8b24-b859157d8fa5}"
+#define MODEL_GUID "{7f8a0eb8-7a12-41da-2f1a-0f68b939c0a4}"
 #define N_REALS 30
 #define N_INTEGERS 0
 #define N_BOOLEANS 0

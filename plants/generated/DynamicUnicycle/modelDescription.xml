@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="DynamicUnicycle"
-  guid="{a82d802f-b45e-9161-8b24-b859157d8fa5}"
+  guid="{7f8a0eb8-7a12-41da-2f1a-0f68b939c0a4}"
   description="Unicycle with mass, inertia, viscous friction and first-order actuator lag"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat"

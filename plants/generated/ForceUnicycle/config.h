@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "ForceUnicycle"
-#define MODEL_GUID "{6a63ce57-2034-dc9a-bae4-de16e3cebcf8}"
+#define MODEL_GUID "{a492b082-e5be-8780-1cd5-9002684dc843}"
 #define N_REALS 19
 #define N_INTEGERS 0
 #define N_BOOLEANS 0

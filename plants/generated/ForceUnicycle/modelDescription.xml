@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="ForceUnicycle"
-  guid="{6a63ce57-2034-dc9a-bae4-de16e3cebcf8}"
+  guid="{a492b082-e5be-8780-1cd5-9002684dc843}"
   description="Force-controlled unicycle of Han &amp; Wang: x' = v cos(theta), y' = v sin(theta), theta' = omega, v' = u1, omega' = u2"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat"

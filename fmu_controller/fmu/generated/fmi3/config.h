@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyController"
-#define MODEL_GUID "{dccb7750-4489-2966-32bb-c46280c4aebc}"
+#define MODEL_GUID "{e5da6d9f-396f-0e5c-2513-808157e9596a}"
 #define N_REALS 81
 #define N_INTEGERS 6
 #define N_BOOLEANS 5

@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "DynamicUnicycle"
-#define MODEL_GUID "{2abd3903-c32e-f40b-4873-9b04e65874bf}"
+#define MODEL_GUID "{2d56a4fa-1914-c54f-66a6-d3ddc71755c9}"
 #define N_REALS 30
 #define N_INTEGERS 0
 #define N_BOOLEANS 0

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="DynamicUnicycle"
-  instantiationToken="{2abd3903-c32e-f40b-4873-9b04e65874bf}"
+  instantiationToken="{2d56a4fa-1914-c54f-66a6-d3ddc71755c9}"
   description="Unicycle with mass, inertia, viscous friction and first-order actuator lag"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat">

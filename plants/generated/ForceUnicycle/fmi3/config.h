@@ -3,7 +3,7 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "ForceUnicycle"
-#define MODEL_GUID "{c8bc6c1a-8dc7-782f-72a0-b7142ff1c4d6}"
+#define MODEL_GUID "{7b1b5ad0-04ed-e395-cb0d-13d3f84dd050}"
 #define N_REALS 19
 #define N_INTEGERS 0
 #define N_BOOLEANS 0

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="ForceUnicycle"
-  instantiationToken="{c8bc6c1a-8dc7-782f-72a0-b7142ff1c4d6}"
+  instantiationToken="{7b1b5ad0-04ed-e395-cb0d-13d3f84dd050}"
   description="Force-controlled unicycle of Han &amp; Wang: x' = v cos(theta), y' = v sin(theta), theta' = omega, v' = u1, omega' = u2"
   generationTool="safecosim plants.c_model"
   variableNamingConvention="flat">
