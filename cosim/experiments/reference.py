@@ -17,7 +17,9 @@ it): the piece in force is frozen for a segment, its guards are terminal events,
 the first zero crossing of a guard (``_first_crossing``) the next piece is the law's just
 beyond it (``_next_piece``). The law is continuous across the boundaries of its pieces,
 so this is its classical solution (no sliding); frozen pieces take steps of at most
-PIECE_MAX_STEP. ``pieces = False`` integrates the law as it is.
+PIECE_MAX_STEP. ``pieces = False`` integrates the law as it is. Where the integrator fails
+or stalls (STALL_STEP) the run goes on from its last accepted state the other way (the
+law itself, or its pieces), at most MAX_TOGGLES times (``solver["toggles"]``).
 
 Events: h(x, y) = 0 (downwards) gives the exact first violation time and rho = 0.01
 (downwards) the exact settling time. The solution is returned on a uniform output grid
@@ -80,6 +82,11 @@ RHO_STIFF = 1e-4
 #: is at its stability limit: the reference switches to Radau.
 STIFF_WINDOW = 300
 STIFF_STEP = 4e-4
+#: An implicit method whose last STIFF_WINDOW accepted steps average below STALL_STEP (s)
+#: has stalled on the law (docs/theory.md, section 4): the reference toggles between the
+#: pieces of the law and the law itself, at most MAX_TOGGLES times.
+STALL_STEP = 1e-9
+MAX_TOGGLES = 8
 #: Default budgets of one reference run: wall-clock seconds and right-hand-side evaluations.
 MAX_WALL = 60.0
 MAX_NFEV = 5_000_000
@@ -291,9 +298,15 @@ class _Watch:
     """
 
     STIFF = "stiff"
+    STALL = "stalled"
 
     def __init__(
-        self, max_wall: float | None, max_nfev: int | None, stop_time: float, progress: bool
+        self,
+        max_wall: float | None,
+        max_nfev: int | None,
+        stop_time: float,
+        progress: bool,
+        stall: bool = False,
     ):
         self.start = self.logged = time.perf_counter()
         self.progress = progress
@@ -301,12 +314,15 @@ class _Watch:
         self.nfev_done = 0  # right-hand sides of the finished phases
         self.reason: str | None = None
         self.t, self.y = 0.0, np.empty(0)  # the last accepted state
-        self.starts: deque[float] | None = None  # step start times (explicit methods)
+        self.starts: deque[float] = deque()  # step start times
+        self.explicit = False
+        self.stall = stall  # watch the implicit method for stalling (STALL)
 
     def solver(self, method: str) -> type[OdeSolver]:
         base = getattr(scipy.integrate, method)
         self.reason = None
-        self.starts = deque(maxlen=STIFF_WINDOW + 1) if method in EXPLICIT else None
+        self.starts = deque(maxlen=STIFF_WINDOW + 1)
+        self.explicit = method in EXPLICIT
         watch = self
 
         class Watched(base):
@@ -329,11 +345,14 @@ class _Watch:
             self.reason = f"wall-clock budget of {self.max_wall:g} s exhausted {where}"
         elif self.max_nfev is not None and nfev > self.max_nfev:
             self.reason = f"budget of {self.max_nfev} right-hand sides exhausted {where}"
-        elif self.starts is not None:
+        else:
             self.starts.append(solver.t)
             full = len(self.starts) > STIFF_WINDOW
-            if full and self.starts[-1] - self.starts[0] < STIFF_WINDOW * STIFF_STEP:
+            span = self.starts[-1] - self.starts[0]
+            if full and self.explicit and span < STIFF_WINDOW * STIFF_STEP:
                 self.reason = self.STIFF
+            elif full and self.stall and not self.explicit and span < STIFF_WINDOW * STALL_STEP:
+                self.reason = self.STALL
         return self.reason
 
 
@@ -431,7 +450,8 @@ def simulate_reference(
     rhs = closed_loop_rhs(controller, law=law)
     guard_events = [] if supervisor is None else _guard_events(supervisor, switches)
     piece_switches, stalled, pieces_off = 0, 0, None
-    watch = _Watch(max_wall, max_nfev, scenario.stop_time, progress)
+    watch = _Watch(max_wall, max_nfev, scenario.stop_time, progress, stall=pieces)
+    toggles: list[tuple[float, str]] = []
     ts, ys, events, methods = [], [], ([], []), [method]
     t_stiff, stopped = None, None
     # With ``method`` until rho < RHO_STIFF, where the polar law (rates ~ v / rho) turns
@@ -470,15 +490,28 @@ def simulate_reference(
         y_end = sol.y[:, -1] if np.size(sol.y) else y0
         if extra and sol.status == 0:
             sol.t, sol.y = sol.t[:-1], sol.y[:, :-1]
-        if sol.status < 0 and watch.reason is None:
+        failed = sol.status < 0 and watch.reason is None
+        toggle = (failed or watch.reason == _Watch.STALL) and pieces and len(toggles) < MAX_TOGGLES
+        if toggle:  # the other way: the law itself, or its pieces where it has them
+            other = None if law.piece is not None else controller.piece(watch.y, switches[-1][1])
+            toggle = law.piece is not None or other is not None
+        if failed and not toggle:
             raise SimulationError(
                 f"{scenario.name}/{scenario.controller}: integration failed at "
-                f"t = {sol.t[-1] if sol.t.size else t0:.9g} s: {sol.message}"
+                f"t = {watch.t if watch.t else t0:.9g} s: {sol.message}"
             )
         ts.append(np.asarray(sol.t, dtype=float))
         ys.append(np.asarray(sol.y, dtype=float).reshape(len(STATE_NAMES), -1))
         for i in range(2):
             events[i].extend(float(x) for x in sol.t_events[i])
+        if toggle:  # stalled or failed: on from the last accepted state the other way
+            t0, y0 = watch.t, watch.y
+            law.piece = other
+            toggles.append((t0, "law" if other is None else "pieces"))
+            continue
+        if watch.reason == _Watch.STALL:
+            stopped = f"stalled at t = {watch.t:.6g} s after {len(toggles)} toggles"
+            break
         if sol.status == 0:  # reached t_end
             if t_end >= scenario.stop_time:
                 break
@@ -557,6 +590,7 @@ def simulate_reference(
             "switches": len(switches) - 1,
             "piece_switches": piece_switches,
             "pieces_off": pieces_off,
+            "toggles": toggles,
         },
         complete=stopped is None,
         stopped=stopped,
