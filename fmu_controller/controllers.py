@@ -133,6 +133,12 @@ class Controller:
         target (``fmu_controller.detour``, docs/theory.md section 7): the caller keeps
         the discrete state, advances it with ``supervisor.advance`` and passes it to
         ``__call__``.
+    barrier : int
+        0 (default): the paper's reciprocal CBF B = 1/h + eta^T H eta. 1: its kinetic
+        term faded away from the obstacles, B = 1/h + s(h) eta^T H eta with s = h_fade /
+        (h_fade + h) (docs/theory.md, section 8): every obstacle's row divided by its s,
+        so that the rows share the kinetic normal Lg2 E, and the QP of several obstacles
+        solves them (``solve_multi``), the margin per obstacle with its own bounds.
     """
 
     def __init__(
@@ -142,6 +148,7 @@ class Controller:
         solver: str = "closed_form",
         margin_hold: float = 0.0,
         deadlock_mode: int = 0,
+        barrier: int = 0,
     ) -> None:
         if mode not in MODE_INDEX:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -156,6 +163,7 @@ class Controller:
         self._kernel_params = kernel_parameters(params)
         self._limited = LimitedQPSolver("proxsuite" if solver == "proxsuite" else "exact")
         self.deadlock_mode = SETTING["deadlock_mode"].check(deadlock_mode)
+        self.barrier = SETTING["barrier"].check(barrier)
         self.supervisor = Supervisor(params, self._kernel_params) if deadlock_mode else None
 
     @classmethod
@@ -168,6 +176,7 @@ class Controller:
             solver,
             settings.margin_hold,
             settings.deadlock_mode,
+            settings.barrier,
         )
 
     def kernel(self, state: Sequence[float], target: Target = GOAL) -> dict[str, float]:
@@ -184,6 +193,25 @@ class Controller:
         )
         out = dict(zip(_kernel.OUTPUTS, (float(a) for a in values), strict=True))
         out.update(rho=float(rho), rho_r=rho_r, phi=float(phi), alpha=float(alpha))
+        return out
+
+    def fade_terms(self, state: Sequence[float], rho_r: float) -> list[dict[str, float]]:
+        """h_i, B_i and the CBF terms of barrier 1 of every obstacle
+        (symbolic.cbf_expressions with barrier = 1), and each row divided by its fade s_i:
+        ``L2`` = (Lg2_E_1, Lg2_E_2), the normal all rows share, and ``b2`` =
+        (alpha_B / B_i - Lf2 B_i) / s_i (docs/theory.md, section 8)."""
+        x, y, theta, v, omega = (float(s) for s in state)
+        out = []
+        for c in self.params.obstacles:
+            t = dict(
+                zip(
+                    _kernel.OBSTACLE_FADE_OUTPUTS,
+                    _kernel.obstacle_fade(rho_r, x, y, theta, v, omega, *c, self._kernel_params),
+                    strict=True,
+                )
+            )
+            t["b2"] = (t["alpha_B_term"] - t["Lf2_B"]) / t["fade"]
+            out.append(t)
         return out
 
     def obstacle_terms(self, state: Sequence[float], rho_r: float) -> list[dict[str, float]]:
@@ -239,7 +267,11 @@ class Controller:
     ) -> tuple[ControlOutput, Piece | None, tuple[float, ...]]:
         """(output, the natural piece at the state, the guards of ``piece``)."""
         k = self.kernel(state, target)
-        cbfs = [k, *self.obstacle_terms(state, k["rho_r"])]  # obstacle 1 from the kernel
+        if self.barrier:  # every obstacle's faded row, divided by its fade (section 8)
+            cbfs = self.fade_terms(state, k["rho_r"])
+            k = k | {"Lg2_B_1": cbfs[0]["Lg2_E_1"], "Lg2_B_2": cbfs[0]["Lg2_E_2"]}
+        else:
+            cbfs = [k, *self.obstacle_terms(state, k["rho_r"])]  # obstacle 1 from the kernel
         v, omega = float(state[3]), float(state[4])
         brake = (-self.params.k_z * v, -self.params.k_omega * omega)
         h = min(c["h"] for c in cbfs)
@@ -265,7 +297,7 @@ class Controller:
             sol, active, guards = self._qp_on_piece(k, cbfs, piece)
             u = (k["rho_r"] * sol.u_bar[0], sol.u_bar[1])
             delta = (sol.delta[0], sol.delta[1])
-        elif len(cbfs) == 1 and not self.params.has_limits:  # the paper's QP (QP1)
+        elif len(cbfs) == 1 and not self.params.has_limits and not self.barrier:  # (QP1)
             sol = self.solve_qp(k)
             if self.margin_hold > 0.0:
                 sol, nu, margin_ok = self.solve_qp_with_margin(k, state, sol)
@@ -341,7 +373,10 @@ class Controller:
 
     def cbf_bounds(self, cbfs: list[dict[str, float]]) -> list[float]:
         """b2_i = -(Lf2 B_i - alpha_B(1/B_i)) of every obstacle's CBF row (eq. QP1); the
-        rows share the normal L2 = Lg2 B (``multi_qp``)."""
+        rows share the normal L2 = Lg2 B (``multi_qp``). Barrier 1: the rows divided by
+        their fades, which share the normal Lg2 E (``fade_terms``)."""
+        if self.barrier:
+            return [c["b2"] for c in cbfs]
         return [-(c["Lf2_B"] - c["alpha_B_term"]) for c in cbfs]
 
     def solve_multi(
@@ -363,7 +398,8 @@ class Controller:
             U = [min(U[i], limits[i]) if limits[i] > 0.0 else U[i] for i in range(2)]
             bounds, nus = [], []
             for coefficients, cbf in zip(p.obstacles, cbfs, strict=True):
-                h_lo, B_hi, nu = _kernel.obstacle_margin(
+                margin = _kernel.obstacle_margin_fade if self.barrier else _kernel.obstacle_margin
+                h_lo, B_hi, nu = margin(
                     x,
                     y,
                     v,
@@ -374,7 +410,10 @@ class Controller:
                     *coefficients,
                     self._kernel_params,
                 )
-                bounds.append(p.alpha_B / B_hi - nu - cbf["Lf2_B"])
+                if self.barrier:  # the faded row, divided by its fade
+                    bounds.append((p.alpha_B / B_hi - nu - cbf["Lf2_B"]) / cbf["fade"])
+                else:
+                    bounds.append(p.alpha_B / B_hi - nu - cbf["Lf2_B"])
                 nus.append(float(nu))
                 if not h_lo > 0.0 or (not L2.any() and bounds[-1] < 0.0):
                     return plain, 0.0, False

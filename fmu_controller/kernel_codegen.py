@@ -94,6 +94,14 @@ def _obstacle_margin_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], lis
     return _cse(S.margin_expressions(S.COEFFICIENTS), S.OBSTACLE_MARGIN_INPUTS)
 
 
+def _obstacle_fade_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    return _cse(S.cbf_expressions(S.COEFFICIENTS, faded=True), S.OBSTACLE_INPUTS)
+
+
+def _obstacle_margin_fade_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    return _cse(S.margin_expressions(S.COEFFICIENTS, faded=True), S.OBSTACLE_MARGIN_INPUTS)
+
+
 def _frame_assignments() -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
     return _cse(S.frame_expressions(), S.FRAME_INPUTS)
 
@@ -143,6 +151,7 @@ def python_source() -> str:
         f"MARGIN_OUTPUTS = {S.MARGIN_OUTPUTS!r}",
         f"OBSTACLE_INPUTS = {tuple(s.name for s in S.OBSTACLE_INPUTS)!r}",
         f"OBSTACLE_OUTPUTS = {S.OBSTACLE_OUTPUTS!r}",
+        f"OBSTACLE_FADE_OUTPUTS = {S.OBSTACLE_FADE_OUTPUTS!r}",
         f"FRAME_INPUTS = {tuple(s.name for s in S.FRAME_INPUTS)!r}",
         f"FRAME_OUTPUTS = {S.FRAME_OUTPUTS!r}",
         f"SEGMENT_INPUTS = {tuple(s.name for s in S.SEGMENT_INPUTS)!r}",
@@ -171,6 +180,20 @@ def python_source() -> str:
         S.OBSTACLE_MARGIN_INPUTS,
         *_obstacle_margin_assignments(),
         "symbolic.margin_expressions() of the obstacle (c0 .. cyy), in MARGIN_OUTPUTS order.",
+    )
+    lines += _py_function(
+        "obstacle_fade",
+        S.OBSTACLE_INPUTS,
+        *_obstacle_fade_assignments(),
+        "symbolic.cbf_expressions(faded=True) of the obstacle (c0 .. cyy), in "
+        "OBSTACLE_FADE_OUTPUTS order.",
+    )
+    lines += _py_function(
+        "obstacle_margin_fade",
+        S.OBSTACLE_MARGIN_INPUTS,
+        *_obstacle_margin_fade_assignments(),
+        "symbolic.margin_expressions(faded=True) of the obstacle (c0 .. cyy), in "
+        "MARGIN_OUTPUTS order.",
     )
     lines += _py_function(
         "frame",
@@ -240,6 +263,8 @@ def c_sources() -> tuple[str, str]:
         *(f"#define CTL_OIN_{s.name} {i}" for i, s in enumerate(S.OBSTACLE_INPUTS)),
         *(f"#define CTL_OOUT_{n} {i}" for i, n in enumerate(S.OBSTACLE_OUTPUTS)),
         *(f"#define CTL_OMIN_{s.name} {i}" for i, s in enumerate(S.OBSTACLE_MARGIN_INPUTS)),
+        f"#define CTL_N_OBSTACLE_FADE_OUTPUTS {len(S.OBSTACLE_FADE_OUTPUTS)}",
+        *(f"#define CTL_OFOUT_{n} {i}" for i, n in enumerate(S.OBSTACLE_FADE_OUTPUTS)),
         f"#define CTL_N_FRAME_INPUTS {len(S.FRAME_INPUTS)}",
         f"#define CTL_N_FRAME_OUTPUTS {len(S.FRAME_OUTPUTS)}",
         f"#define CTL_N_SEGMENT_INPUTS {len(S.SEGMENT_INPUTS)}",
@@ -266,6 +291,14 @@ def c_sources() -> tuple[str, str]:
         "void ctl_obstacle_margin(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS],",
         "                         const double par[CTL_N_PARAMETERS],",
         "                         double out[CTL_N_MARGIN_OUTPUTS]);",
+        "/* symbolic.cbf_expressions(faded=True) of one obstacle (theory.md, section 8). */",
+        "void ctl_obstacle_fade(const double in[CTL_N_OBSTACLE_INPUTS],",
+        "                       const double par[CTL_N_PARAMETERS],",
+        "                       double out[CTL_N_OBSTACLE_FADE_OUTPUTS]);",
+        "/* symbolic.margin_expressions(faded=True) of one obstacle: h_lo, B_hi, nu_B. */",
+        "void ctl_obstacle_margin_fade(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS],",
+        "                              const double par[CTL_N_PARAMETERS],",
+        "                              double out[CTL_N_MARGIN_OUTPUTS]);",
         "/* symbolic.frame_expressions(): a keep-out ellipse's center, h_min and M, M^-1. */",
         "void ctl_frame(const double in[CTL_N_FRAME_INPUTS], const double par[CTL_N_PARAMETERS],",
         "               double out[CTL_N_FRAME_OUTPUTS]);",
@@ -306,6 +339,22 @@ def c_sources() -> tuple[str, str]:
             "CTL_N_MARGIN_OUTPUTS",
             S.OBSTACLE_MARGIN_INPUTS,
             *_obstacle_margin_assignments(),
+        ),
+        "",
+        *_c_function(
+            "ctl_obstacle_fade",
+            "CTL_N_OBSTACLE_INPUTS",
+            "CTL_N_OBSTACLE_FADE_OUTPUTS",
+            S.OBSTACLE_INPUTS,
+            *_obstacle_fade_assignments(),
+        ),
+        "",
+        *_c_function(
+            "ctl_obstacle_margin_fade",
+            "CTL_N_OBSTACLE_MARGIN_INPUTS",
+            "CTL_N_MARGIN_OUTPUTS",
+            S.OBSTACLE_MARGIN_INPUTS,
+            *_obstacle_margin_fade_assignments(),
         ),
         "",
         *_c_function(

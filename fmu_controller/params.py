@@ -105,6 +105,10 @@ RANGES: dict[str, Bounds] = {
     "rho_min": Bounds("floor on rho in the divisions by rho (m)"),
     "u1_max": Bounds("limit |u1| <= u1_max in m/s2, 0 = no limit", 0.0, True),
     "u2_max": Bounds("limit |u2| <= u2_max in rad/s2, 0 = no limit", 0.0, True),
+    "h_fade": Bounds(
+        "fade scale of the faded CBF, B = 1/h + s(h) eta^T H eta with s = h_fade / (h_fade + h), "
+        "in the units of h"
+    ),
 }
 EPS_DESCRIPTION = "weight eps of the CLF decay alpha, in (0, mu)"
 #: The paper's one-obstacle names of obstacle 1's coefficients (the kernel's symbols).
@@ -181,6 +185,7 @@ class ControllerParams:
     rho_min: float = 1e-6
     u1_max: float = 0.0
     u2_max: float = 0.0
+    h_fade: float = 1.0
     #: Obstacles 1 .. N (N <= MAX_OBSTACLES): the coefficients (c0, cx, cy, cxx, cxy, cyy)
     #: of each; obstacle 1 alone is the paper's h (Example 1: 1 + x - 8 y^2).
     obstacles: tuple[tuple[float, ...], ...] = ((1.0, 1.0, 0.0, 0.0, 0.0, -8.0),)

@@ -26,7 +26,7 @@ from fmu_controller.vocabulary import DEFAULT_TS, MODE_INDEX, MODES
 #: Where a scenario file puts a setting: at the top level or under ``[sampling]``.
 SECTIONS = ("top", "sampling")
 #: The suffixes of the study variants' options, in the order a variant name lists them.
-VARIANT_SUFFIXES = ("+margin", "+predict", "+detour")
+VARIANT_SUFFIXES = ("+margin", "+predict", "+detour", "+fade")
 
 
 @dataclass(frozen=True)
@@ -154,6 +154,9 @@ class ControllerSettings:
     deadlock_mode : int
         1: the deadlock remedy, detour waypoints around keep-out ellipses
         (docs/theory.md §7), sampled and in continuous time.
+    barrier : int
+        0: the paper's reciprocal CBF; 1: its kinetic term faded away from the obstacles
+        (docs/theory.md §8), sampled and in continuous time.
     params : ControllerParams
         Gains, CLF/CBF weights, obstacles and input limits.
 
@@ -204,6 +207,14 @@ class ControllerSettings:
         description="with delay_samples > 0: evaluate the controller at the state predicted "
         "for the time its output will act",
         variant="+predict",
+    )
+    barrier: int = _flag(
+        "0: the paper's barrier B = 1/h + eta^T H eta; 1: its kinetic term faded away from "
+        "the obstacles, B = 1/h + s(h) eta^T H eta, s = h_fade / (h_fade + h) "
+        "(docs/theory.md, section 8)",
+        "+fade",
+        section="top",
+        sampled=False,
     )
     params: ControllerParams = EXAMPLE1
 

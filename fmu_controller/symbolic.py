@@ -47,9 +47,10 @@ nu, mu, eps = sp.symbols("nu mu eps", positive=True)
 H_v, H_omega, alpha_B = sp.symbols("H_v H_omega alpha_B", positive=True)
 h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy = sp.symbols("h_c0 h_cx h_cy h_cxx h_cxy h_cyy", real=True)
 p11, p12, p22 = sp.symbols("p11 p12 p22", real=True)
+h_fade = sp.Symbol("h_fade", positive=True)
 PARAMETERS = (
     lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B,
-    h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,
+    h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,
 )  # fmt: skip
 
 #: Coefficients of a further obstacle's quadratic h_i (several obstacles, docs/theory.md
@@ -157,16 +158,30 @@ def quadratic(coefficients: tuple[sp.Expr, ...]) -> sp.Expr:
     return k0 + kx * x + ky * y + kxx * x**2 + kxy * x * y + kyy * y**2
 
 
-def cbf_expressions(coefficients: tuple[sp.Expr, ...]) -> dict[str, sp.Expr]:
+def fade(h: sp.Expr) -> sp.Expr:
+    """s(h) = h_fade / (h_fade + h): the weight of the kinetic term of the faded CBF;
+    s(0) = 1, decreasing, s -> h_fade / h far from the obstacle (docs/theory.md, section 8)."""
+    return h_fade / (h_fade + h)
+
+
+def cbf_expressions(coefficients: tuple[sp.Expr, ...], faded: bool = False) -> dict[str, sp.Expr]:
     """The reciprocal CBF of one quadratic safe set and its Lie derivatives.
 
-    B = 1/h + eta^T H eta by integrator backstepping (Theorem 1, Proposition 4); one such
-    B_i per obstacle with several obstacles (docs/theory.md, section 6).
+    The paper's (``faded`` False): B = 1/h + eta^T H eta by integrator backstepping
+    (Theorem 1, Proposition 4); one such B_i per obstacle with several obstacles
+    (docs/theory.md, section 6). Faded: B = 1/h + s(h) eta^T H eta with the fade
+    s = ``fade(h)`` (docs/theory.md, section 8); its further outputs are ``fade`` (s) and
+    the kinetic normal ``Lg2_E_1``, ``Lg2_E_2`` of E = eta^T H eta, with Lg2 B = s Lg2 E:
+    the CBF rows of every obstacle are parallel to Lg2 E.
     """
     h = quadratic(coefficients)
-    B = 1 / h + H_v * v**2 + H_omega * omega**2
+    kinetic = H_v * v**2 + H_omega * omega**2
+    if not faded:
+        B = 1 / h + H_v * v**2 + H_omega * omega**2
+    else:
+        B = 1 / h + fade(h) * kinetic
     f2 = (v * sp.cos(theta), v * sp.sin(theta))  # (x', y'); B does not depend on theta
-    return {
+    out = {
         "h": h,
         "B": B,
         "Lf2_B": sp.diff(B, x) * f2[0] + sp.diff(B, y) * f2[1],
@@ -174,12 +189,19 @@ def cbf_expressions(coefficients: tuple[sp.Expr, ...]) -> dict[str, sp.Expr]:
         "Lg2_B_2": sp.diff(B, omega),
         "alpha_B_term": alpha_B / B,  # alpha_B(1/B) with alpha_B(s) = alpha_B s
     }
+    if faded:
+        out["fade"] = fade(h)
+        out["Lg2_E_1"] = sp.diff(kinetic, v) * rho
+        out["Lg2_E_2"] = sp.diff(kinetic, omega)
+    return out
 
 
 OUTPUTS = tuple(kernel_expressions().keys())
 #: Inputs and outputs of the per-obstacle CBF function (obstacles 2 .. N).
 OBSTACLE_INPUTS = (rho, x, y, theta, v, omega, *COEFFICIENTS)
 OBSTACLE_OUTPUTS = tuple(cbf_expressions(COEFFICIENTS).keys())
+#: Outputs of the per-obstacle function of the faded CBF (every obstacle, obstacle 1 too).
+OBSTACLE_FADE_OUTPUTS = tuple(cbf_expressions(COEFFICIENTS, faded=True).keys())
 
 
 # ---------------------------------------------------------------------------
@@ -192,9 +214,12 @@ MARGIN_INPUTS = (x, y, v, omega, U1, U2, T_hold)
 OBSTACLE_MARGIN_INPUTS = (*MARGIN_INPUTS, *COEFFICIENTS)
 
 
-def margin_expressions(coefficients: tuple[sp.Expr, ...] = SAFE_SET) -> dict[str, sp.Expr]:
+def margin_expressions(
+    coefficients: tuple[sp.Expr, ...] = SAFE_SET, faded: bool = False
+) -> dict[str, sp.Expr]:
     """Ordered name -> expression: h_lo, B_hi (bounds over the interval) and nu_B, for the
-    quadratic safe set with ``coefficients`` (default: the kernel's h_c0 ... h_cyy)."""
+    quadratic safe set with ``coefficients`` (default: the kernel's h_c0 ... h_cyy) and
+    the paper's CBF (docs/theory.md section 5) or the faded one (section 8)."""
     h = quadratic(coefficients)
     grad_norm = sp.sqrt(sp.diff(h, x) ** 2 + sp.diff(h, y) ** 2)
     _, _, _, kxx, kxy, kyy = coefficients
@@ -207,6 +232,24 @@ def margin_expressions(coefficients: tuple[sp.Expr, ...] = SAFE_SET) -> dict[str
     h_lo = h - grad_norm * dist - hess_norm * dist**2 / 2
     hdot_hi = grad_hi * v_hi
     hddot_hi = hess_norm * v_hi**2 + grad_hi * (U1 + v_hi * omega_hi)
+    if faded:
+        # B = 1/h + s(h) E: d/dt Bdot = -h''/h^2 + 2 h'^2/h^3 + E (s'' h'^2 + s' h'')
+        # + 2 s' h' E' + s E'', with s <= s(h_lo), |s'| <= h_fade / (h_fade + h_lo)^2 and
+        # 0 < s'' <= 2 h_fade / (h_fade + h_lo)^3 for h >= h_lo (docs/theory.md, section 8).
+        s_hi = fade(h_lo)
+        ds_hi = h_fade / (h_fade + h_lo) ** 2
+        dds_hi = 2 * h_fade / (h_fade + h_lo) ** 3
+        kinetic_hi = H_v * v_hi**2 + H_omega * omega_hi**2
+        power_hi = 2 * (H_v * v_hi * U1 + H_omega * omega_hi * U2)
+        B_hi = 1 / h_lo + s_hi * kinetic_hi
+        nu_B = T_hold * (
+            hddot_hi / h_lo**2
+            + 2 * hdot_hi**2 / h_lo**3
+            + kinetic_hi * (dds_hi * hdot_hi**2 + ds_hi * hddot_hi)
+            + 2 * ds_hi * hdot_hi * power_hi
+            + s_hi * 2 * (H_v * U1**2 + H_omega * U2**2)
+        )
+        return {"h_lo": h_lo, "B_hi": B_hi, "nu_B": nu_B}
     B_hi = 1 / h_lo + H_v * v_hi**2 + H_omega * omega_hi**2
     nu_B = T_hold * (hddot_hi / h_lo**2 + 2 * hdot_hi**2 / h_lo**3
                      + 2 * (H_v * U1**2 + H_omega * U2**2))  # fmt: skip

@@ -126,6 +126,7 @@ class ControllerSlave:
         margin_mode=0,
         predict_delay=False,
         deadlock_mode=0,
+        barrier=0,
     ):
         self.vr = value_refs(path)
         self.log = log or Log()
@@ -138,6 +139,7 @@ class ControllerSlave:
             "margin_mode": margin_mode,
             "deadlock_mode": deadlock_mode,
             "n_obstacles": public["n_obstacles"],
+            "barrier": barrier,
         }
         self.fmu.setInteger([self.vr[n] for n in integers], list(integers.values()))
         self.fmu.setBoolean([self.vr["predict_delay"]], [predict_delay])

@@ -472,7 +472,7 @@ obstacle to drive around). Three controllers:
 - **PMN** (pointwise min-norm): the smallest input that makes the control Lyapunov
   function decrease; also blind to h.
 - **QP** (the paper's contribution): at every instant a small quadratic program picks the
-  input closest to zero that satisfies a control-barrier-function constraint (keeps h
+  input closest to zero that satisfies a safety (CBF) constraint (keeps h
   away from 0) and a relaxed Lyapunov constraint (goes to the origin when safety allows).
   The paper proves it safe **in continuous time**, i.e. with u recomputed continuously.
 
@@ -509,7 +509,7 @@ One set per example and controller, each overlaying the continuous-time referenc
 grey area is the unsafe set h <= 0 (o marks the start, * the origin); in the **h(t)**
 figure (symmetric-log axis) the dashed red line is the boundary h = 0: a curve below it is
 a safety violation. Look at how the sampled QP curves depart from the continuous one as
-Ts grows: the barrier constraint is only enforced at the samples, and between them the
+Ts grows: the CBF constraint is only enforced at the samples, and between them the
 held input can carry the robot towards (and in Example 2 across) the boundary. The u(t)
 plots show the sampled QP chattering where the continuous one is smooth.
 
@@ -553,7 +553,7 @@ relaxation absorbs the latter, and the robot creeps to the ellipse and stays the
 undesirable equilibrium, `docs/theory.md` §7). The remedy, `{assignment}`
 (`qp+detour`), steers the same QP to a detour waypoint beside the ellipse while the way
 to the goal is blocked, and to the goal again once it is clear (with hysteresis); the
-barrier constraint is untouched. Continuous-time reference and co-simulations of the
+CBF constraint is untouched. Continuous-time reference and co-simulations of the
 controller FMU, as above:
 
 {notes}

@@ -27,9 +27,12 @@ typedef struct {
     int activeSet, safe, marginOk, feasible;
 } Evaluation;
 
-/* One obstacle's CBF row (symbolic.cbf_expressions): L2 u_bar <= b2, and Lf2_B. */
+/* One obstacle's CBF row (symbolic.cbf_expressions): L2 u_bar <= b2, and Lf2_B. With
+ * barrier 1 the row divided by its fade s (fade; 1 for the paper's barrier): L2 is the
+ * kinetic normal Lg2 E that every row shares, b2 = (alpha_B / B - Lf2_B) / s, and Lf2B
+ * the undivided Lf2 B (docs/theory.md, section 8). */
 typedef struct {
-    double h, B, L2[2], b2, Lf2B;
+    double h, B, L2[2], b2, Lf2B, fade;
 } CbfRow;
 
 /* ---- model.c (component.py: SampledController) ---- */

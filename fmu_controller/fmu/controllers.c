@@ -48,11 +48,36 @@ static void kernelParameters(ModelInstance *comp, double par[CTL_N_PARAMETERS])
     par[CTL_PAR_p22] = comp->d.user.P[2];
 }
 
+/* The CBF rows of barrier 1 (controllers.py: Controller.fade_terms): every obstacle's
+ * faded row divided by its fade, sharing the kinetic normal. */
+static int fadeRows(ModelInstance *comp, const double s[5], const double *par, double rho_r,
+                    CbfRow *rows)
+{
+    const int n = nObstacles(comp);
+    for (int i = 0; i < n; i++) {
+        double in[CTL_N_OBSTACLE_INPUTS], o[CTL_N_OBSTACLE_FADE_OUTPUTS], c[6];
+        obstacleCoefficients(comp, i, c);
+        in[CTL_OIN_rho] = rho_r; in[CTL_OIN_x] = s[0]; in[CTL_OIN_y] = s[1];
+        in[CTL_OIN_theta] = s[2]; in[CTL_OIN_v] = s[3]; in[CTL_OIN_omega] = s[4];
+        for (int j = 0; j < 6; j++) in[CTL_OIN_c0 + j] = c[j];
+        ctl_obstacle_fade(in, par, o);
+        rows[i].h = o[CTL_OFOUT_h];
+        rows[i].B = o[CTL_OFOUT_B];
+        rows[i].Lf2B = o[CTL_OFOUT_Lf2_B];
+        rows[i].fade = o[CTL_OFOUT_fade];
+        rows[i].L2[0] = o[CTL_OFOUT_Lg2_E_1];
+        rows[i].L2[1] = o[CTL_OFOUT_Lg2_E_2];
+        rows[i].b2 = (o[CTL_OFOUT_alpha_B_term] - o[CTL_OFOUT_Lf2_B]) / o[CTL_OFOUT_fade];
+    }
+    return n;
+}
+
 /* The CBF rows of obstacles 1 .. n_obstacles at state s; obstacle 1 from the kernel k. */
 static int cbfRows(ModelInstance *comp, const double s[5], const double *par, const double *k,
                    double rho_r, CbfRow *rows)
 {
     const int n = nObstacles(comp);
+    if (I(VR_barrier) == 1) return fadeRows(comp, s, par, rho_r, rows);
     for (int i = 0; i < n; i++) {
         double in[CTL_N_OBSTACLE_INPUTS], o[CTL_N_OBSTACLE_OUTPUTS], c[6];
         const double *src = k;
@@ -71,6 +96,7 @@ static int cbfRows(ModelInstance *comp, const double s[5], const double *par, co
         rows[i].h = src[iH];
         rows[i].B = src[iB];
         rows[i].Lf2B = src[iLf];
+        rows[i].fade = 1.0;
         rows[i].L2[0] = src[iL1];
         rows[i].L2[1] = src[iL2];
         rows[i].b2 = -(src[iLf] - src[iA]);
@@ -146,7 +172,12 @@ static int evaluateLaw(ModelInstance *comp, const double s[5], const DetourTarge
         L2[0] = k[CTL_OUT_Lg2_B_1]; L2[1] = k[CTL_OUT_Lg2_B_2];
         b1 = -gammaF(k[CTL_OUT_Lf1_calV] + k[CTL_OUT_alpha_clf], R(VR_gamma));
         b2 = -(k[CTL_OUT_Lf2_B] - k[CTL_OUT_alpha_B_term]);
-        if (nCbf > 1 || limited) { /* several obstacles and/or limits (theory.md, sec. 6) */
+        if (I(VR_barrier) == 1) { /* the rows' shared normal (theory.md, section 8) */
+            L2[0] = cbf[0].L2[0];
+            L2[1] = cbf[0].L2[1];
+        }
+        /* several obstacles, limits or barrier 1 (theory.md, sections 6 and 8) */
+        if (nCbf > 1 || limited || I(VR_barrier) == 1) {
             /* box bounds on u_bar from the limits; < 0 means no limit */
             const double box[2] = {R(VR_u1_max) > 0.0 ? R(VR_u1_max) / rho_r : -1.0,
                                    R(VR_u2_max) > 0.0 ? R(VR_u2_max) : -1.0};

@@ -5,6 +5,8 @@
  * bounds over the hold for inputs |u_i| <= U_i (the generated ctl_margin and
  * ctl_obstacle_margin); U starts at |u| of the plain QP and grows by MARGIN_GROWTH until
  * the solution satisfies its own bound (certified), for at most MARGIN_ITERATIONS.
+ * Barrier 1 (docs/theory.md, section 8) takes ctl_obstacle_margin_fade for every row and
+ * divides each tightened row by its fade, as controllers.py does.
  */
 #include <math.h>
 #include "controller.h"
@@ -66,8 +68,14 @@ int solveMultiWithMargin(ModelInstance *comp, const double s[5], const double *p
             in[CTL_OMIN_omega] = s[4]; in[CTL_OMIN_U1] = U[0]; in[CTL_OMIN_U2] = U[1];
             in[CTL_OMIN_T_hold] = R(VR_Ts);
             obstacleCoefficients(comp, i, &in[CTL_OMIN_c0]);
-            ctl_obstacle_margin(in, par, mo);
-            bounds[i] = R(VR_alpha_B) / mo[CTL_MOUT_B_hi] - mo[CTL_MOUT_nu_B] - cbf[i].Lf2B;
+            if (I(VR_barrier) == 1) { /* the faded row, divided by its fade */
+                ctl_obstacle_margin_fade(in, par, mo);
+                bounds[i] = (R(VR_alpha_B) / mo[CTL_MOUT_B_hi] - mo[CTL_MOUT_nu_B] - cbf[i].Lf2B)
+                            / cbf[i].fade;
+            } else {
+                ctl_obstacle_margin(in, par, mo);
+                bounds[i] = R(VR_alpha_B) / mo[CTL_MOUT_B_hi] - mo[CTL_MOUT_nu_B] - cbf[i].Lf2B;
+            }
             if (!(mo[CTL_MOUT_h_lo] > 0.0) ||
                 (cbf[0].L2[0] == 0.0 && cbf[0].L2[1] == 0.0 && bounds[i] < 0.0))
                 return 0;

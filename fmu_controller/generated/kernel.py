@@ -5,12 +5,13 @@ Abs = abs
 from fmu_controller.special import sinc, dsinc
 
 INPUTS = ('rho', 'phi', 'alpha', 'x', 'y', 'theta', 'v', 'omega')
-PARAMETERS = ('lam', 'k_rho', 'k_alpha', 'k_z', 'k_omega', 'nu', 'mu', 'eps', 'H_v', 'H_omega', 'alpha_B', 'h_c0', 'h_cx', 'h_cy', 'h_cxx', 'h_cxy', 'h_cyy', 'p11', 'p12', 'p22')
+PARAMETERS = ('lam', 'k_rho', 'k_alpha', 'k_z', 'k_omega', 'nu', 'mu', 'eps', 'H_v', 'H_omega', 'alpha_B', 'h_c0', 'h_cx', 'h_cy', 'h_cxx', 'h_cxy', 'h_cyy', 'p11', 'p12', 'p22', 'h_fade')
 OUTPUTS = ('z', 'omega_tilde', 'v_star', 'omega_star', 'v_star_dot', 'omega_star_dot', 'u1_nom', 'u2_nom', 'V1', 'V2', 'V', 'calV', 'LfV', 'alpha_clf', 'Lf1_calV', 'Lg1_calV_1', 'Lg1_calV_2', 'h', 'B', 'Lf2_B', 'Lg2_B_1', 'Lg2_B_2', 'alpha_B_term')
 MARGIN_INPUTS = ('x', 'y', 'v', 'omega', 'U1', 'U2', 'T_hold')
 MARGIN_OUTPUTS = ('h_lo', 'B_hi', 'nu_B')
 OBSTACLE_INPUTS = ('rho', 'x', 'y', 'theta', 'v', 'omega', 'c0', 'cx', 'cy', 'cxx', 'cxy', 'cyy')
 OBSTACLE_OUTPUTS = ('h', 'B', 'Lf2_B', 'Lg2_B_1', 'Lg2_B_2', 'alpha_B_term')
+OBSTACLE_FADE_OUTPUTS = ('h', 'B', 'Lf2_B', 'Lg2_B_1', 'Lg2_B_2', 'alpha_B_term', 'fade', 'Lg2_E_1', 'Lg2_E_2')
 FRAME_INPUTS = ('c0', 'cx', 'cy', 'cxx', 'cxy', 'cyy')
 FRAME_OUTPUTS = ('det_Q', 'xc', 'yc', 'h_min', 'm11', 'm12', 'm22', 'i11', 'i12', 'i22')
 SEGMENT_INPUTS = ('ax', 'ay', 'bx', 'by', 'c0', 'cx', 'cy', 'cxx', 'cxy', 'cyy')
@@ -19,7 +20,7 @@ SEGMENT_OUTPUTS = ('h0', 'h1', 'h2')
 
 def kernel(rho, phi, alpha, x, y, theta, v, omega, params):
     """Every output of symbolic.kernel_expressions(), in OUTPUTS order."""
-    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
     t0 = rho**(-1.0)
     t1 = cos(alpha)
     t2 = k_rho*rho*t1
@@ -95,7 +96,7 @@ def kernel(rho, phi, alpha, x, y, theta, v, omega, params):
 
 def margin(x, y, v, omega, U1, U2, T_hold, params):
     """symbolic.margin_expressions(), in MARGIN_OUTPUTS order."""
-    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
     t0 = h_cx*x
     t1 = h_cy*y
     t2 = h_cxy*y
@@ -124,7 +125,7 @@ def margin(x, y, v, omega, U1, U2, T_hold, params):
 
 def obstacle(rho, x, y, theta, v, omega, c0, cx, cy, cxx, cxy, cyy, params):
     """symbolic.cbf_expressions() of the obstacle (c0 .. cyy), in OBSTACLE_OUTPUTS order."""
-    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
     t0 = cxy*y
     t1 = c0 + cx*x + cxx*x**2 + cy*y + cyy*y**2 + t0*x
     t2 = H_omega*omega**2 + H_v*v**2 + t1**(-1.0)
@@ -140,7 +141,7 @@ def obstacle(rho, x, y, theta, v, omega, c0, cx, cy, cxx, cxy, cyy, params):
 
 def obstacle_margin(x, y, v, omega, U1, U2, T_hold, c0, cx, cy, cxx, cxy, cyy, params):
     """symbolic.margin_expressions() of the obstacle (c0 .. cyy), in MARGIN_OUTPUTS order."""
-    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
     t0 = cx*x
     t1 = cy*y
     t2 = cxy*y
@@ -167,9 +168,70 @@ def obstacle_margin(x, y, v, omega, U1, U2, T_hold, c0, cx, cy, cxx, cxy, cyy, p
     )
 
 
+def obstacle_fade(rho, x, y, theta, v, omega, c0, cx, cy, cxx, cxy, cyy, params):
+    """symbolic.cbf_expressions(faded=True) of the obstacle (c0 .. cyy), in OBSTACLE_FADE_OUTPUTS order."""
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
+    t0 = cxy*y
+    t1 = c0 + cx*x + cxx*x**2 + cy*y + cyy*y**2 + t0*x
+    t2 = H_omega*omega**2 + H_v*v**2
+    t3 = h_fade + t1
+    t4 = h_fade/t3
+    t5 = t2*t4 + t1**(-1.0)
+    t6 = 2*H_v*rho*v
+    t7 = 2*H_omega*omega
+    return (
+        t1,
+        t5,
+        -v*((cx + 2*cxx*x + t0)*cos(theta) + (cxy*x + cy + 2*cyy*y)*sin(theta))*(h_fade*t2/t3**2 + t1**(-2.0)),
+        t4*t6,
+        t4*t7,
+        alpha_B/t5,
+        t4,
+        t6,
+        t7,
+    )
+
+
+def obstacle_margin_fade(x, y, v, omega, U1, U2, T_hold, c0, cx, cy, cxx, cxy, cyy, params):
+    """symbolic.margin_expressions(faded=True) of the obstacle (c0 .. cyy), in MARGIN_OUTPUTS order."""
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
+    t0 = cx*x
+    t1 = cy*y
+    t2 = cxy*y
+    t3 = t2*x
+    t4 = cxx*x**2
+    t5 = cyy*y**2
+    t6 = T_hold*U1
+    t7 = abs(v)
+    t8 = t6 + 2*t7
+    t9 = sqrt(cxy**2 + (cxx - cyy)**2) + abs(cxx + cyy)
+    t10 = T_hold**2*t8**2*t9
+    t11 = sqrt((cx + 2*cxx*x + t2)**2 + (cxy*x + cy + 2*cyy*y)**2)
+    t12 = T_hold*t8
+    t13 = t11*t12
+    t14 = 8*c0 + 8*t0 + 8*t1 - t10 - 4*t13 + 8*t3 + 8*t4 + 8*t5
+    t15 = T_hold*U2 + abs(omega)
+    t16 = t6 + t7
+    t17 = t16**2
+    t18 = H_omega*t15**2 + H_v*t17
+    t19 = 8*h_fade
+    t20 = t14 + t19
+    t21 = t20**(-1.0)
+    t22 = h_fade*t21
+    t23 = 2*t11 + t12*t9
+    t24 = t17*t23**2
+    t25 = t20**(-2.0)
+    t26 = 2*t17*t9 + t23*(U1 + t15*t16)
+    return (
+        c0 + t0 + t1 - 1/8*t10 - 1/2*t13 + t3 + t4 + t5,
+        8*t18*t22 + 8/t14,
+        16*T_hold*(2*h_fade*t18*t25*(8*t21*t24 + t26) + t16*t19*t23*t25*(H_omega*U2*t15 + H_v*U1*t16) + t22*(H_omega*U2**2 + H_v*U1**2) + 2*t26/t14**2 + 16*t24/t14**3),
+    )
+
+
 def frame(c0, cx, cy, cxx, cxy, cyy, params):
     """symbolic.frame_expressions() of the obstacle (c0 .. cyy), in FRAME_OUTPUTS order."""
-    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
     t0 = cxx*cyy
     t1 = cxy**2
     t2 = 2*cx*cyy - cxy*cy
@@ -211,7 +273,7 @@ def frame(c0, cx, cy, cxx, cxy, cyy, params):
 
 def segment(ax, ay, bx, by, c0, cx, cy, cxx, cxy, cyy, params):
     """symbolic.segment_expressions(): h0, h1, h2 of h along the segment a -> b."""
-    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22,) = params
+    (lam, k_rho, k_alpha, k_z, k_omega, nu, mu, eps, H_v, H_omega, alpha_B, h_c0, h_cx, h_cy, h_cxx, h_cxy, h_cyy, p11, p12, p22, h_fade,) = params
     t0 = ax*cx
     t1 = ay*cy
     t2 = ax**2*cxx

@@ -224,6 +224,95 @@ void ctl_obstacle_margin(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS], const do
     out[2] = 2*T_hold*(H_omega*((U2)*(U2)) + H_v*((U1)*(U1)) + 128*t16*((t18)*(t18))/((t17)*(t17)*(t17)) + 16*(2*t16*t9 + t18*(U1 + t14*t15))/((t17)*(t17)));
 }
 
+void ctl_obstacle_fade(const double in[CTL_N_OBSTACLE_INPUTS], const double par[CTL_N_PARAMETERS],
+                double out[CTL_N_OBSTACLE_FADE_OUTPUTS])
+{
+    const double rho = in[0];
+    const double x = in[1];
+    const double y = in[2];
+    const double theta = in[3];
+    const double v = in[4];
+    const double omega = in[5];
+    const double c0 = in[6];
+    const double cx = in[7];
+    const double cy = in[8];
+    const double cxx = in[9];
+    const double cxy = in[10];
+    const double cyy = in[11];
+    const double H_v = par[8];
+    const double H_omega = par[9];
+    const double alpha_B = par[10];
+    const double h_fade = par[20];
+    const double t0 = cxy*y;
+    const double t1 = c0 + cx*x + cxx*((x)*(x)) + cy*y + cyy*((y)*(y)) + t0*x;
+    const double t2 = H_omega*((omega)*(omega)) + H_v*((v)*(v));
+    const double t3 = h_fade + t1;
+    const double t4 = h_fade/t3;
+    const double t5 = t2*t4 + 1.0/t1;
+    const double t6 = 2*H_v*rho*v;
+    const double t7 = 2*H_omega*omega;
+    out[0] = t1;
+    out[1] = t5;
+    out[2] = -v*((cx + 2*cxx*x + t0)*cos(theta) + (cxy*x + cy + 2*cyy*y)*sin(theta))*(h_fade*t2/((t3)*(t3)) + (1.0/((t1)*(t1))));
+    out[3] = t4*t6;
+    out[4] = t4*t7;
+    out[5] = alpha_B/t5;
+    out[6] = t4;
+    out[7] = t6;
+    out[8] = t7;
+}
+
+void ctl_obstacle_margin_fade(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS], const double par[CTL_N_PARAMETERS],
+                double out[CTL_N_MARGIN_OUTPUTS])
+{
+    const double x = in[0];
+    const double y = in[1];
+    const double v = in[2];
+    const double omega = in[3];
+    const double U1 = in[4];
+    const double U2 = in[5];
+    const double T_hold = in[6];
+    const double c0 = in[7];
+    const double cx = in[8];
+    const double cy = in[9];
+    const double cxx = in[10];
+    const double cxy = in[11];
+    const double cyy = in[12];
+    const double H_v = par[8];
+    const double H_omega = par[9];
+    const double h_fade = par[20];
+    const double t0 = cx*x;
+    const double t1 = cy*y;
+    const double t2 = cxy*y;
+    const double t3 = t2*x;
+    const double t4 = cxx*((x)*(x));
+    const double t5 = cyy*((y)*(y));
+    const double t6 = T_hold*U1;
+    const double t7 = fabs(v);
+    const double t8 = t6 + 2*t7;
+    const double t9 = sqrt(((cxy)*(cxy)) + ((cxx - cyy)*(cxx - cyy))) + fabs(cxx + cyy);
+    const double t10 = ((T_hold)*(T_hold))*((t8)*(t8))*t9;
+    const double t11 = sqrt(((cx + 2*cxx*x + t2)*(cx + 2*cxx*x + t2)) + ((cxy*x + cy + 2*cyy*y)*(cxy*x + cy + 2*cyy*y)));
+    const double t12 = T_hold*t8;
+    const double t13 = t11*t12;
+    const double t14 = 8*c0 + 8*t0 + 8*t1 - t10 - 4*t13 + 8*t3 + 8*t4 + 8*t5;
+    const double t15 = T_hold*U2 + fabs(omega);
+    const double t16 = t6 + t7;
+    const double t17 = ((t16)*(t16));
+    const double t18 = H_omega*((t15)*(t15)) + H_v*t17;
+    const double t19 = 8*h_fade;
+    const double t20 = t14 + t19;
+    const double t21 = 1.0/t20;
+    const double t22 = h_fade*t21;
+    const double t23 = 2*t11 + t12*t9;
+    const double t24 = t17*((t23)*(t23));
+    const double t25 = (1.0/((t20)*(t20)));
+    const double t26 = 2*t17*t9 + t23*(U1 + t15*t16);
+    out[0] = c0 + t0 + t1 - 1.0/8.0*t10 - 1.0/2.0*t13 + t3 + t4 + t5;
+    out[1] = 8*t18*t22 + 8/t14;
+    out[2] = 16*T_hold*(2*h_fade*t18*t25*(8*t21*t24 + t26) + t16*t19*t23*t25*(H_omega*U2*t15 + H_v*U1*t16) + t22*(H_omega*((U2)*(U2)) + H_v*((U1)*(U1))) + 2*t26/((t14)*(t14)) + 16*t24/((t14)*(t14)*(t14)));
+}
+
 void ctl_frame(const double in[CTL_N_FRAME_INPUTS], const double par[CTL_N_PARAMETERS],
                 double out[CTL_N_FRAME_OUTPUTS])
 {

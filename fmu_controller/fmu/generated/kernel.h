@@ -3,7 +3,7 @@
 #define CTL_KERNEL_H
 
 #define CTL_N_INPUTS 8
-#define CTL_N_PARAMETERS 20
+#define CTL_N_PARAMETERS 21
 #define CTL_N_OUTPUTS 23
 #define CTL_N_MARGIN_INPUTS 7
 #define CTL_N_MARGIN_OUTPUTS 3
@@ -35,6 +35,7 @@
 #define CTL_PAR_p11 17
 #define CTL_PAR_p12 18
 #define CTL_PAR_p22 19
+#define CTL_PAR_h_fade 20
 #define CTL_OUT_z 0
 #define CTL_OUT_omega_tilde 1
 #define CTL_OUT_v_star 2
@@ -102,6 +103,16 @@
 #define CTL_OMIN_cxx 10
 #define CTL_OMIN_cxy 11
 #define CTL_OMIN_cyy 12
+#define CTL_N_OBSTACLE_FADE_OUTPUTS 9
+#define CTL_OFOUT_h 0
+#define CTL_OFOUT_B 1
+#define CTL_OFOUT_Lf2_B 2
+#define CTL_OFOUT_Lg2_B_1 3
+#define CTL_OFOUT_Lg2_B_2 4
+#define CTL_OFOUT_alpha_B_term 5
+#define CTL_OFOUT_fade 6
+#define CTL_OFOUT_Lg2_E_1 7
+#define CTL_OFOUT_Lg2_E_2 8
 #define CTL_N_FRAME_INPUTS 6
 #define CTL_N_FRAME_OUTPUTS 10
 #define CTL_N_SEGMENT_INPUTS 10
@@ -148,6 +159,14 @@ void ctl_obstacle(const double in[CTL_N_OBSTACLE_INPUTS],
 void ctl_obstacle_margin(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS],
                          const double par[CTL_N_PARAMETERS],
                          double out[CTL_N_MARGIN_OUTPUTS]);
+/* symbolic.cbf_expressions(faded=True) of one obstacle (theory.md, section 8). */
+void ctl_obstacle_fade(const double in[CTL_N_OBSTACLE_INPUTS],
+                       const double par[CTL_N_PARAMETERS],
+                       double out[CTL_N_OBSTACLE_FADE_OUTPUTS]);
+/* symbolic.margin_expressions(faded=True) of one obstacle: h_lo, B_hi, nu_B. */
+void ctl_obstacle_margin_fade(const double in[CTL_N_OBSTACLE_MARGIN_INPUTS],
+                              const double par[CTL_N_PARAMETERS],
+                              double out[CTL_N_MARGIN_OUTPUTS]);
 /* symbolic.frame_expressions(): a keep-out ellipse's center, h_min and M, M^-1. */
 void ctl_frame(const double in[CTL_N_FRAME_INPUTS], const double par[CTL_N_PARAMETERS],
                double out[CTL_N_FRAME_OUTPUTS]);

@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="SafetyController"
-  guid="{879334a6-9b94-b8f9-4411-4d028cbcffd3}"
+  guid="{70268a09-b583-fe2a-f774-3ecc2d84029e}"
   description="Han &amp; Wang safety-critical stabilization controller (nominal, PMN, CLF-CBF gamma-m QP) as a fixed-rate sampled-data controller with zero-order hold"
   generationTool="safecosim fmi_runtime"
   variableNamingConvention="flat"
@@ -123,6 +123,9 @@
     <ScalarVariable name="predict_delay" valueReference="4" causality="parameter" variability="fixed" initial="exact" description="with delay_samples &gt; 0: evaluate the controller at the state predicted for the time its output will act">
       <Boolean start="false"/>
     </ScalarVariable>
+    <ScalarVariable name="barrier" valueReference="5" causality="parameter" variability="fixed" initial="exact" description="0: the paper's barrier B = 1/h + eta^T H eta; 1: its kinetic term faded away from the obstacles, B = 1/h + s(h) eta^T H eta, s = h_fade / (h_fade + h) (docs/theory.md, section 8) (in 0..1)">
+      <Integer start="0"/>
+    </ScalarVariable>
     <ScalarVariable name="lambda" valueReference="17" causality="parameter" variability="fixed" initial="exact" description="gain lambda of eq. (virtual)">
       <Real start="3.0"/>
     </ScalarVariable>
@@ -171,151 +174,154 @@
     <ScalarVariable name="u2_max" valueReference="32" causality="parameter" variability="fixed" initial="exact" description="limit |u2| &lt;= u2_max in rad/s2, 0 = no limit">
       <Real start="0.0" unit="rad/s2"/>
     </ScalarVariable>
-    <ScalarVariable name="n_obstacles" valueReference="5" causality="parameter" variability="fixed" initial="exact" description="number of obstacles h_i &gt; 0 (in 1..8)">
+    <ScalarVariable name="h_fade" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="fade scale of the faded CBF, B = 1/h + s(h) eta^T H eta with s = h_fade / (h_fade + h), in the units of h">
+      <Real start="1.0"/>
+    </ScalarVariable>
+    <ScalarVariable name="n_obstacles" valueReference="6" causality="parameter" variability="fixed" initial="exact" description="number of obstacles h_i &gt; 0 (in 1..8)">
       <Integer start="1"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_c0" valueReference="33" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_c0" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cx" valueReference="34" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cx" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="1.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cy" valueReference="35" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cy" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cxx" valueReference="36" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cxx" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cxy" valueReference="37" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cxy" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h1_cyy" valueReference="38" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
+    <ScalarVariable name="h1_cyy" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 1: h1 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 1)">
       <Real start="-8.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_c0" valueReference="39" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_c0" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cx" valueReference="40" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cx" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cy" valueReference="41" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cy" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cxx" valueReference="42" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cxx" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cxy" valueReference="43" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cxy" valueReference="44" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h2_cyy" valueReference="44" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
+    <ScalarVariable name="h2_cyy" valueReference="45" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 2: h2 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 2)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_c0" valueReference="45" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_c0" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cx" valueReference="46" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cx" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cy" valueReference="47" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cy" valueReference="48" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cxx" valueReference="48" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cxx" valueReference="49" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cxy" valueReference="49" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cxy" valueReference="50" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h3_cyy" valueReference="50" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
+    <ScalarVariable name="h3_cyy" valueReference="51" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 3: h3 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 3)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_c0" valueReference="51" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_c0" valueReference="52" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cx" valueReference="52" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cx" valueReference="53" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cy" valueReference="53" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cy" valueReference="54" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cxx" valueReference="54" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cxx" valueReference="55" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cxy" valueReference="55" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cxy" valueReference="56" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h4_cyy" valueReference="56" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
+    <ScalarVariable name="h4_cyy" valueReference="57" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 4: h4 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 4)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_c0" valueReference="57" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_c0" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cx" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cx" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cy" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cy" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cxx" valueReference="60" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cxx" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cxy" valueReference="61" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cxy" valueReference="62" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h5_cyy" valueReference="62" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
+    <ScalarVariable name="h5_cyy" valueReference="63" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 5: h5 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 5)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_c0" valueReference="63" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_c0" valueReference="64" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cx" valueReference="64" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cx" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cy" valueReference="65" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cy" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cxx" valueReference="66" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cxx" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cxy" valueReference="67" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cxy" valueReference="68" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h6_cyy" valueReference="68" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
+    <ScalarVariable name="h6_cyy" valueReference="69" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 6: h6 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 6)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_c0" valueReference="69" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_c0" valueReference="70" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cx" valueReference="70" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cx" valueReference="71" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cy" valueReference="71" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cy" valueReference="72" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cxx" valueReference="72" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cxx" valueReference="73" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cxy" valueReference="73" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cxy" valueReference="74" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h7_cyy" valueReference="74" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
+    <ScalarVariable name="h7_cyy" valueReference="75" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 7: h7 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 7)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_c0" valueReference="75" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_c0" valueReference="76" causality="parameter" variability="fixed" initial="exact" description="coefficient c0 of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cx" valueReference="76" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cx" valueReference="77" causality="parameter" variability="fixed" initial="exact" description="coefficient cx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cy" valueReference="77" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cy" valueReference="78" causality="parameter" variability="fixed" initial="exact" description="coefficient cy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cxx" valueReference="78" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cxx" valueReference="79" causality="parameter" variability="fixed" initial="exact" description="coefficient cxx of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cxy" valueReference="79" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cxy" valueReference="80" causality="parameter" variability="fixed" initial="exact" description="coefficient cxy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
-    <ScalarVariable name="h8_cyy" valueReference="80" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
+    <ScalarVariable name="h8_cyy" valueReference="81" causality="parameter" variability="fixed" initial="exact" description="coefficient cyy of obstacle 8: h8 = c0 + cx x + cy y + cxx x^2 + cxy x y + cyy y^2 &gt; 0 is safe (used if n_obstacles &gt;= 8)">
       <Real start="0.0"/>
     </ScalarVariable>
   </ModelVariables>

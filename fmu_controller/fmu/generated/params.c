@@ -10,6 +10,7 @@ void setParameterStartValues(ModelInstance *comp)
     I(VR_margin_mode) = 0;
     I(VR_deadlock_mode) = 0;
     B(VR_predict_delay) = fmi2False;
+    I(VR_barrier) = 0;
     R(VR_lambda) = 3.0;
     R(VR_k_rho) = 2.0;
     R(VR_k_alpha) = 4.0;
@@ -26,6 +27,7 @@ void setParameterStartValues(ModelInstance *comp)
     R(VR_rho_min) = 1e-06;
     R(VR_u1_max) = 0.0;
     R(VR_u2_max) = 0.0;
+    R(VR_h_fade) = 1.0;
     I(VR_n_obstacles) = 1;
     R(VR_h1_c0) = 1.0;
     R(VR_h1_cx) = 1.0;
@@ -99,6 +101,10 @@ fmi2Status checkParameterRanges(ModelInstance *comp)
         logError(comp, "parameter deadlock_mode (0: the paper's CLF about the goal; 1: the deadlock remedy, detour waypoints around keep-out ellipses with hysteresis (docs/theory.md, section 7)) must be in 0..1, got %d.", I(VR_deadlock_mode));
         return fmi2Error;
     }
+    if (I(VR_barrier) < 0 || I(VR_barrier) > 1) {
+        logError(comp, "parameter barrier (0: the paper's barrier B = 1/h + eta^T H eta; 1: its kinetic term faded away from the obstacles, B = 1/h + s(h) eta^T H eta, s = h_fade / (h_fade + h) (docs/theory.md, section 8)) must be in 0..1, got %d.", I(VR_barrier));
+        return fmi2Error;
+    }
     if (!(R(VR_lambda) > 0.0)) {
         logError(comp, "parameter lambda (gain lambda of eq. (virtual)) must be > 0, got %g.", R(VR_lambda));
         return fmi2Error;
@@ -159,6 +165,10 @@ fmi2Status checkParameterRanges(ModelInstance *comp)
         logError(comp, "parameter u2_max (limit |u2| <= u2_max in rad/s2, 0 = no limit) must be >= 0, got %g.", R(VR_u2_max));
         return fmi2Error;
     }
+    if (!(R(VR_h_fade) > 0.0)) {
+        logError(comp, "parameter h_fade (fade scale of the faded CBF, B = 1/h + s(h) eta^T H eta with s = h_fade / (h_fade + h), in the units of h) must be > 0, got %g.", R(VR_h_fade));
+        return fmi2Error;
+    }
     if (I(VR_n_obstacles) < 1 || I(VR_n_obstacles) > 8) {
         logError(comp, "parameter n_obstacles (number of obstacles h_i > 0) must be in 1..8, got %d.", I(VR_n_obstacles));
         return fmi2Error;
@@ -183,6 +193,7 @@ void fillKernelParameters(ModelInstance *comp, double *par)
     par[CTL_PAR_H_v] = R(VR_H_v);
     par[CTL_PAR_H_omega] = R(VR_H_omega);
     par[CTL_PAR_alpha_B] = R(VR_alpha_B);
+    par[CTL_PAR_h_fade] = R(VR_h_fade);
     par[CTL_PAR_h_c0] = R(VR_h1_c0);
     par[CTL_PAR_h_cx] = R(VR_h1_cx);
     par[CTL_PAR_h_cy] = R(VR_h1_cy);

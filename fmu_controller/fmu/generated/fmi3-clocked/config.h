@@ -3,16 +3,16 @@
 #define FMI_RUNTIME_CONFIG_H
 
 #define MODEL_IDENTIFIER "SafetyControllerClocked"
-#define MODEL_GUID "{2015a144-fc9e-62b3-04ff-581c571fb577}"
-#define N_REALS 81
-#define N_INTEGERS 6
+#define MODEL_GUID "{79fe1112-f0a3-731f-5cb6-4219931891e2}"
+#define N_REALS 82
+#define N_INTEGERS 7
 #define N_BOOLEANS 5
 #define NX 0
 #define HAS_MODEL_EXCHANGE 0
 #define HAS_DO_STEP 1
 #define FMI_VERSION 3
 #define HAS_CLOCK 1
-#define VR3_CLOCK 93 /* Clock sample */
+#define VR3_CLOCK 95 /* Clock sample */
 #define CLOCK_INTERVAL_VR VR_Ts
 
 #define VR_x 0 /* Real x */
@@ -42,6 +42,7 @@
 #define VR_margin_mode 3 /* Integer margin_mode */
 #define VR_deadlock_mode 4 /* Integer deadlock_mode */
 #define VR_predict_delay 4 /* Boolean predict_delay */
+#define VR_barrier 5 /* Integer barrier */
 #define VR_lambda 17 /* Real lambda */
 #define VR_k_rho 18 /* Real k_rho */
 #define VR_k_alpha 19 /* Real k_alpha */
@@ -58,55 +59,56 @@
 #define VR_rho_min 30 /* Real rho_min */
 #define VR_u1_max 31 /* Real u1_max */
 #define VR_u2_max 32 /* Real u2_max */
-#define VR_n_obstacles 5 /* Integer n_obstacles */
-#define VR_h1_c0 33 /* Real h1_c0 */
-#define VR_h1_cx 34 /* Real h1_cx */
-#define VR_h1_cy 35 /* Real h1_cy */
-#define VR_h1_cxx 36 /* Real h1_cxx */
-#define VR_h1_cxy 37 /* Real h1_cxy */
-#define VR_h1_cyy 38 /* Real h1_cyy */
-#define VR_h2_c0 39 /* Real h2_c0 */
-#define VR_h2_cx 40 /* Real h2_cx */
-#define VR_h2_cy 41 /* Real h2_cy */
-#define VR_h2_cxx 42 /* Real h2_cxx */
-#define VR_h2_cxy 43 /* Real h2_cxy */
-#define VR_h2_cyy 44 /* Real h2_cyy */
-#define VR_h3_c0 45 /* Real h3_c0 */
-#define VR_h3_cx 46 /* Real h3_cx */
-#define VR_h3_cy 47 /* Real h3_cy */
-#define VR_h3_cxx 48 /* Real h3_cxx */
-#define VR_h3_cxy 49 /* Real h3_cxy */
-#define VR_h3_cyy 50 /* Real h3_cyy */
-#define VR_h4_c0 51 /* Real h4_c0 */
-#define VR_h4_cx 52 /* Real h4_cx */
-#define VR_h4_cy 53 /* Real h4_cy */
-#define VR_h4_cxx 54 /* Real h4_cxx */
-#define VR_h4_cxy 55 /* Real h4_cxy */
-#define VR_h4_cyy 56 /* Real h4_cyy */
-#define VR_h5_c0 57 /* Real h5_c0 */
-#define VR_h5_cx 58 /* Real h5_cx */
-#define VR_h5_cy 59 /* Real h5_cy */
-#define VR_h5_cxx 60 /* Real h5_cxx */
-#define VR_h5_cxy 61 /* Real h5_cxy */
-#define VR_h5_cyy 62 /* Real h5_cyy */
-#define VR_h6_c0 63 /* Real h6_c0 */
-#define VR_h6_cx 64 /* Real h6_cx */
-#define VR_h6_cy 65 /* Real h6_cy */
-#define VR_h6_cxx 66 /* Real h6_cxx */
-#define VR_h6_cxy 67 /* Real h6_cxy */
-#define VR_h6_cyy 68 /* Real h6_cyy */
-#define VR_h7_c0 69 /* Real h7_c0 */
-#define VR_h7_cx 70 /* Real h7_cx */
-#define VR_h7_cy 71 /* Real h7_cy */
-#define VR_h7_cxx 72 /* Real h7_cxx */
-#define VR_h7_cxy 73 /* Real h7_cxy */
-#define VR_h7_cyy 74 /* Real h7_cyy */
-#define VR_h8_c0 75 /* Real h8_c0 */
-#define VR_h8_cx 76 /* Real h8_cx */
-#define VR_h8_cy 77 /* Real h8_cy */
-#define VR_h8_cxx 78 /* Real h8_cxx */
-#define VR_h8_cxy 79 /* Real h8_cxy */
-#define VR_h8_cyy 80 /* Real h8_cyy */
+#define VR_h_fade 33 /* Real h_fade */
+#define VR_n_obstacles 6 /* Integer n_obstacles */
+#define VR_h1_c0 34 /* Real h1_c0 */
+#define VR_h1_cx 35 /* Real h1_cx */
+#define VR_h1_cy 36 /* Real h1_cy */
+#define VR_h1_cxx 37 /* Real h1_cxx */
+#define VR_h1_cxy 38 /* Real h1_cxy */
+#define VR_h1_cyy 39 /* Real h1_cyy */
+#define VR_h2_c0 40 /* Real h2_c0 */
+#define VR_h2_cx 41 /* Real h2_cx */
+#define VR_h2_cy 42 /* Real h2_cy */
+#define VR_h2_cxx 43 /* Real h2_cxx */
+#define VR_h2_cxy 44 /* Real h2_cxy */
+#define VR_h2_cyy 45 /* Real h2_cyy */
+#define VR_h3_c0 46 /* Real h3_c0 */
+#define VR_h3_cx 47 /* Real h3_cx */
+#define VR_h3_cy 48 /* Real h3_cy */
+#define VR_h3_cxx 49 /* Real h3_cxx */
+#define VR_h3_cxy 50 /* Real h3_cxy */
+#define VR_h3_cyy 51 /* Real h3_cyy */
+#define VR_h4_c0 52 /* Real h4_c0 */
+#define VR_h4_cx 53 /* Real h4_cx */
+#define VR_h4_cy 54 /* Real h4_cy */
+#define VR_h4_cxx 55 /* Real h4_cxx */
+#define VR_h4_cxy 56 /* Real h4_cxy */
+#define VR_h4_cyy 57 /* Real h4_cyy */
+#define VR_h5_c0 58 /* Real h5_c0 */
+#define VR_h5_cx 59 /* Real h5_cx */
+#define VR_h5_cy 60 /* Real h5_cy */
+#define VR_h5_cxx 61 /* Real h5_cxx */
+#define VR_h5_cxy 62 /* Real h5_cxy */
+#define VR_h5_cyy 63 /* Real h5_cyy */
+#define VR_h6_c0 64 /* Real h6_c0 */
+#define VR_h6_cx 65 /* Real h6_cx */
+#define VR_h6_cy 66 /* Real h6_cy */
+#define VR_h6_cxx 67 /* Real h6_cxx */
+#define VR_h6_cxy 68 /* Real h6_cxy */
+#define VR_h6_cyy 69 /* Real h6_cyy */
+#define VR_h7_c0 70 /* Real h7_c0 */
+#define VR_h7_cx 71 /* Real h7_cx */
+#define VR_h7_cy 72 /* Real h7_cy */
+#define VR_h7_cxx 73 /* Real h7_cxx */
+#define VR_h7_cxy 74 /* Real h7_cxy */
+#define VR_h7_cyy 75 /* Real h7_cyy */
+#define VR_h8_c0 76 /* Real h8_c0 */
+#define VR_h8_cx 77 /* Real h8_cx */
+#define VR_h8_cy 78 /* Real h8_cy */
+#define VR_h8_cxx 79 /* Real h8_cxx */
+#define VR_h8_cxy 80 /* Real h8_cxy */
+#define VR_h8_cyy 81 /* Real h8_cyy */
 
 #define HAS_MODEL_USER_DATA 1
 #define MAX_DELAY_SAMPLES 1000 /* params.MAX_DELAY_SAMPLES */
