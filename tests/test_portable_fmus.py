@@ -383,10 +383,12 @@ TOLERANCE = {"states_far": 1e-11, "u_far": 1e-10, "xy": 5e-9, "h": 5e-9, "min_h"
 def test_closed_loop_on_another_platform_agrees_with_linux(portable, c_host, emulated, example):
     platform, command, env = emulated
     folders, windows = EMULATED[platform][1], EMULATED[platform][2]
-    runs = {}
+    runs, linux_runs = {}, {}
     for key in PAIRS:
         plant, controller = (portable[k] for k in key)
-        linux = _host_run([str(c_host)], None, plant, controller, None, False, example)
+        linux = linux_runs[key] = _host_run(
+            [str(c_host)], None, plant, controller, None, False, example
+        )
         run = runs[key] = _host_run(command, env, plant, controller, folders, windows, example)
         assert run.shape == linux.shape == (round(STOP / TS) + 1, 9)
         np.testing.assert_array_equal(run[:, 0], linux[:, 0])
@@ -397,8 +399,9 @@ def test_closed_loop_on_another_platform_agrees_with_linux(portable, c_host, emu
             assert rows[:, 8].min() > 0  # safe on both platforms
             assert np.hypot(rows[-1, 1], rows[-1, 2]) < 1e-5  # and parked at the goal
     # the FMI 3 binaries give the FMI 2 ones' loop on the same platform, bit for bit
-    for run in runs.values():
-        np.testing.assert_array_equal(run, runs[PAIRS[0]])
+    for key in PAIRS:
+        np.testing.assert_array_equal(runs[key], runs[PAIRS[0]])
+        np.testing.assert_array_equal(linux_runs[key], linux_runs[PAIRS[0]])
 
 
 #: The functions of tests/c_host/libm_probe.c, in the order of its columns.
