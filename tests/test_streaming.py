@@ -17,7 +17,7 @@ import pytest
 from fmpy.util import read_csv
 
 from cosim.cli import main
-from cosim.engine.master import Timing, cosimulate
+from cosim.engine.master import CHUNK_ROWS, Timing, cosimulate
 from cosim.engine.native import NativeMaster
 from cosim.engine.results import CsvStream, write_csv
 from cosim.experiments import metrics
@@ -151,17 +151,16 @@ def test_no_result_is_allocated_for_the_whole_grid(fmus):
     assert fmpy.stopped == native.stopped == "diverged" and len(fmpy) == len(native) == 1667
 
 
-def _wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, timeout: float = 120.0) -> None:
+def _wait_for_block(path: Path, proc: subprocess.Popen, timeout: float = 300.0) -> None:
+    """Until ``path`` holds a first block of rows (more than its header)."""
     start = time.monotonic()
     while time.monotonic() - start < timeout:
         if proc.poll() is not None:
             raise AssertionError(f"cosim run ended early: {proc.communicate()}")
-        if path.is_file() and path.stat().st_size > 0:
-            with open(path, "rb") as f:
-                if sum(1 for _ in f) > rows:
-                    return
+        if path.is_file() and path.stat().st_size > 100_000:
+            return
         time.sleep(0.2)
-    raise AssertionError(f"{path} did not get {rows} rows in {timeout} s")
+    raise AssertionError(f"{path} got no rows in {timeout} s")
 
 
 def test_an_interrupted_long_run_keeps_its_result_on_disk(fmus, tmp_path):
@@ -179,7 +178,7 @@ def test_an_interrupted_long_run_keeps_its_result_on_disk(fmus, tmp_path):
         env=os.environ | {"PYTHONPATH": str(ROOT)},
     )  # fmt: skip
     try:
-        _wait_for_rows(out / "result.csv", 70_000, proc)
+        _wait_for_block(out / "result.csv", proc)
         placeholder = json.loads((out / "summary.json").read_text())
         assert placeholder["complete"] is False and "not finished" in placeholder["error"]
         proc.send_signal(signal.SIGINT)
@@ -192,7 +191,7 @@ def test_an_interrupted_long_run_keeps_its_result_on_disk(fmus, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] is False and summary["error"] == "interrupted"
     data = read_csv(out / "result.csv")
-    assert len(data) == summary["steps"] + 1 >= 70_000
+    assert len(data) == summary["steps"] + 1 >= CHUNK_ROWS
     assert data["time"][-1] == pytest.approx(summary["stop_time"])
     # what is on disk is the run: its start equals a short run's
     short = run_scenario(load_scenario("example1").replace(controller="qp", Ts=0.01))

@@ -154,12 +154,21 @@ def write_csv(path: str | os.PathLike, data: np.ndarray) -> Path:
     names = data.dtype.names
     header = ",".join(f'"{n}"' for n in names)
     fmt = ",".join(_format(data.dtype[n]) for n in names)
-    matrix = np.column_stack([data[n].astype(float) for n in names]) if len(data) else None
     with atomic_writer(path) as f:
         f.write(header + "\n")
-        if matrix is not None:
-            np.savetxt(f, matrix, fmt=fmt, delimiter=",")
+        f.write(csv_lines(data, fmt))
     return Path(path)
+
+
+def csv_lines(data: np.ndarray, fmt: str) -> str:
+    """The lines of ``data``'s rows (``numpy.savetxt`` with ``fmt``, the rows as floats):
+    the text of :func:`write_csv` and of :class:`CsvStream` after the header."""
+    if not len(data):
+        return ""
+    matrix = np.column_stack([data[n].astype(float) for n in data.dtype.names])
+    text = io.StringIO()
+    np.savetxt(text, matrix, fmt=fmt, delimiter=",")
+    return text.getvalue()
 
 
 class CsvStream:
@@ -183,11 +192,7 @@ class CsvStream:
             self._open(block.dtype)
         assert self._file is not None
         if len(block):
-            names = block.dtype.names
-            matrix = np.column_stack([block[n].astype(float) for n in names])
-            text = io.StringIO()
-            np.savetxt(text, matrix, fmt=self._fmt, delimiter=",")
-            self._file.write(text.getvalue())  # one write: a block is all there or not
+            self._file.write(csv_lines(block, self._fmt))  # one write: all of a block or none
             self._file.flush()
             self.rows += len(block)
 
