@@ -64,6 +64,24 @@ def test_blocks_are_the_in_memory_result(fmus, latency, chunk):
         assert np.array_equal(native[name], whole[name]), name
 
 
+@pytest.mark.parametrize("chunk", [7, 1 << 16])
+def test_a_clocked_controller_ticks_on_the_points_whatever_the_blocks(fmus, chunk):
+    """The buffers' rows are not the communication points (latency FIFO, blocks): the
+    clocked FMI 3 controller still ticks at every K-th point, as the plain one samples."""
+    sc = load_scenario("example2").replace(
+        controller="qp", Ts=0.01, plant_steps_per_sample=4, latency_steps=3, stop_time=1.0
+    )
+
+    def run(controller):
+        return cosimulate(
+            fmus[controller], fmus["ForceUnicycle"], timing(sc), chunk_rows=chunk, **_values(sc)
+        )
+
+    plain, clocked = run("fmi3/SafetyController"), run("fmi3/SafetyControllerClocked")
+    for name in ("plant.x", "plant.u1", "controller.u1", "controller.h"):
+        assert np.array_equal(plain[name], clocked[name]), name
+
+
 def test_the_stream_equals_the_in_memory_result(fmus, tmp_path):
     """A normal run of ``cosim run`` (streamed) against the in-memory path: the same
     result.csv byte for byte, the same summary."""

@@ -664,11 +664,12 @@ class FMI3ClockedSlave(FMI3Slave):
         self._checked(function, t, call)
 
     def set_inputs(self, row: int) -> None:
-        """At a tick (``row`` a multiple of ``ticks_every``): Event Mode, the clock, the
-        clocked inputs, ``fmi3UpdateDiscreteStates``; else nothing."""
-        if row < 0 or row % self.ticks_every:
+        """At a tick (the communication point of buffer row ``row``, ``point(row)``, a
+        multiple of ``ticks_every``): Event Mode, the clock, the clocked inputs,
+        ``fmi3UpdateDiscreteStates``; else nothing."""
+        if row < 0 or self.point(row) % self.ticks_every:
             return
-        t = self._times.time(row)
+        t = self._times.time(self.point(row))
         if not self._event_mode:
             self._fmi3("fmi3EnterEventMode", t)
             self._event_mode = True
