@@ -77,13 +77,6 @@ def add_sweep(subparsers: argparse._SubParsersAction) -> None:
         help="N random initial states inside the safe set per scenario",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random initial states")
-    p.add_argument(
-        "--certify",
-        action="store_true",
-        help="with --random-ics: also certify every grid point by the sequential test "
-        "(cosim certify, docs/certify.md; its first runs are the study's) and show the "
-        "largest certified Ts with the runs behind it",
-    )
     p.add_argument("--stop-time", type=float, help="stop time in s (default: the scenario's)")
     add_engine_options(p)
     p.add_argument(
@@ -172,14 +165,11 @@ def add_study(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the random initial states")
     p.add_argument(
-        "--stats-doc",
-        default="docs/statistical-study.md",
-        help="with --random-ics: the page to write (default: docs/statistical-study.md)",
-    )
-    p.add_argument(
-        "--stats-figures",
-        default="docs/figures/statistics",
-        help="with --random-ics: its figure directory (default: docs/figures/statistics)",
+        "--certify",
+        action="store_true",
+        help="with --random-ics: also certify every grid point by the sequential test "
+        "(cosim certify, docs/certify.md; its first runs are the study's) and show the "
+        "largest certified Ts with the runs behind it",
     )
     p.add_argument(
         "--scenario",
