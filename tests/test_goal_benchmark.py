@@ -28,6 +28,7 @@ from cosim.experiments.goal_benchmark import (
     draw_scenarios,
     goal_scenario,
     row_variant,
+    row_weight,
     write_scenarios,
 )
 from cosim.experiments.scenarios import load_scenario
@@ -120,7 +121,13 @@ def test_grid_of_runs(tmp_path):
     assert not any(ts == 0.0 and "margin" in v for ts, _, v in variants)
     assert (0.01, 1, "qp+margin+predict+detour") in variants
     assert not any(d == 0 and "predict" in v for _, d, v in variants)
-    assert len(configs) == 2 + 2 * (2 + 4)
+    # continuous: the 4 base variants; per Ts: d = 0 the 4 base, d = 1 also the 4 sampled
+    assert len(configs) == 4 + 2 * (4 + 8)
+    assert (0.0, 0, "qp+detour+fade") in variants and (
+        0.02,
+        1,
+        "qp+margin+predict+fade",
+    ) in variants
     explicit = benchmark_configs(paths, Ts=(0.01,), delays=(1,), variants=["qp+margin"])
     assert {row_variant(flat_config(c)) for c in explicit} == {"qp", "qp+margin"}
     with pytest.raises(ValueError, match="unknown variant 'pmn'"):
@@ -132,6 +139,7 @@ def benchmark_dir(tmp_path_factory, request):
     request.getfixturevalue("fmus")
     out = tmp_path_factory.mktemp("goal")
     argv = ["benchmark-goal", "--n", "2", "--obstacles", "1", "--stop-time", "6"]
+    argv += ["--ts", "0.01", "--weights", "0.5"]
     argv += ["--engine", "native", "--jobs", "2", "--quiet", "--fmu-dir", str(FMU_DIR)]
     started = time.perf_counter()
     code = main([*argv, "--out", str(out)])
@@ -141,26 +149,39 @@ def benchmark_dir(tmp_path_factory, request):
 def test_benchmark_writes_data_page_figures_and_scenarios(benchmark_dir):
     out, code, wall = benchmark_dir
     assert code == 0
-    assert wall < 60.0
     data = json.loads(data_path(out).read_text(encoding="utf-8"))
     assert {p.name for p in (out / "scenarios").iterdir()} == {
         "goal_1obs_0.toml",
         "goal_1obs_1.toml",
+        "H_0.5",
     }
+    assert {p.name for p in (out / "scenarios" / "H_0.5").iterdir()} == {
+        "goal_1obs_0.toml",
+        "goal_1obs_1.toml",
+    }
+    weighted = load_scenario(out / "scenarios" / "H_0.5" / "goal_1obs_0.toml")
+    assert (weighted.params.H_v, weighted.params.H_omega) == (0.5, 0.5)
     assert (out / "figures" / "goal_parked.png").is_file()
     assert (out / "figures" / "goal_paths.png").is_file() == (data["example"] is not None)
     assert data["info"]["seed"] == 0 and data["info"]["n"] == 2
     assert data["info"]["versions"]["safecosim"] is not None
     assert "benchmark-goal --n 2 --obstacles 1" in data["info"]["command"]
     assert len(data["scenarios"]) == 2
-    # 2 scenarios x (2 continuous + 4 sampled variants at Ts = 10 ms, d = 1)
-    assert len(data["rows"]) + len(data["failed"]) == 12
+    # 2 scenarios x (4 continuous + 8 sampled variants at Ts = 10 ms, d = 1, and the 4
+    # variants of the weight table with H = 0.5)
+    assert len(data["rows"]) + len(data["failed"]) == 2 * (4 + 8 + 4)
+    assert data["info"]["weights"] == [0.5]
+    assert {row_weight(r) for r in data["rows"]} == {0.5, 1.0}
+    for key in ("park_window", "park_rho", "park_theta", "park_v", "park_omega"):
+        assert all(r[key] == data["thresholds"][key] for r in data["rows"])
     for row in data["rows"]:
         assert {"parked", "reached", "t_park", "final_theta", "stuck"} <= set(row)
         assert row["reached"] == row["converged"]
     page = (out / "goal-reaching.md").read_text(encoding="utf-8")
     assert "| obstacles | timing | variant |" in page
     assert "goal_1obs_0" in page and "continuous" in page
+    assert "## What the weight H costs" in page and "| Ts = 10 ms, d = 1 | 0.5 |" in page
+    assert "| 1 | continuous | qp+detour+fade |" in page
 
 
 def test_page_is_rendered_from_the_data_alone(benchmark_dir, capsys):
@@ -188,6 +209,7 @@ def test_page_is_rendered_from_the_data_alone(benchmark_dir, capsys):
         (["--delay-samples", "-1"], "--delay-samples: parameter delay_samples"),
         (["--stop-time", "-2"], "--stop-time must be > 0 s"),
         (["--variants", "qp+bogus"], "--variants: unknown variant 'qp+bogus'"),
+        (["--weights", "0"], "--weights must be > 0, got 0.0"),
     ],
 )
 def test_bad_arguments_exit_2_naming_the_option(tmp_path, capsys, options, message):

@@ -45,6 +45,9 @@ def _check(args: argparse.Namespace) -> str | None:
             check_variants(args.variants)
         except ValueError as exc:
             return f"--variants: {exc}"
+    bad = [w for w in args.weights or () if not w > 0.0]
+    if bad:
+        return f"--weights must be > 0, got {bad[0]}"
     return None
 
 
@@ -58,6 +61,8 @@ def reproducing_argv(args: argparse.Namespace) -> list[str]:
     argv += [SETTING["delay_samples"].option, *map(str, dict.fromkeys(args.delay_samples))]
     if args.variants is not None:
         argv += ["--variants", *args.variants]
+    if args.weights:
+        argv += ["--weights", *(f"{w:g}" for w in dict.fromkeys(args.weights))]
     argv += ["--seed", str(args.seed), "--stop-time", f"{args.stop_time or STOP_TIME:g}"]
     return [*argv, "--engine", args.engine, "--out", str(args.out)]
 
@@ -98,6 +103,7 @@ def _cmd_benchmark_goal(args: argparse.Namespace) -> int:
             engine=args.engine,
             how=execution(args),
             command=command_line(reproducing_argv(args)),
+            weights=args.weights or (),
         )
     except (DrawError, ValueError, OSError, RuntimeError) as exc:
         return fail("benchmark-goal", exc, 2)
@@ -120,12 +126,13 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         DEFAULT_TS,
         SAMPLED_VARIANTS,
         STOP_TIME,
+        WEIGHT_VARIANTS,
     )
 
     p = subparsers.add_parser(
         "benchmark-goal",
         help="goal-reaching benchmark: random obstacles in the way, qp against qp+detour "
-        "(continuous and sampled); OUT/goal-reaching.md",
+        "and the faded barrier (continuous and sampled); OUT/goal-reaching.md",
     )
     p.add_argument(
         "--n",
@@ -139,7 +146,7 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=list(DEFAULT_OBSTACLES),
         help=f"obstacle counts in the way, 0..{MAX_OBSTACLES_DRAWN} (0: the control group, "
-        "one far-away obstacle; default: 1 2)",
+        f"one far-away obstacle; default: {' '.join(map(str, DEFAULT_OBSTACLES))})",
     )
     add_settings(
         p, many=True, only=TIMING, defaults={"Ts": DEFAULT_TS, "delay_samples": DEFAULT_DELAYS}
@@ -151,6 +158,15 @@ def add_benchmark_goal(subparsers: argparse._SubParsersAction) -> None:
         "qp+margin+predict+detour; default: "
         f"{' '.join(BASE_VARIANTS)} everywhere and {' '.join(SAMPLED_VARIANTS)} at the sampled "
         "points with d > 0",
+    )
+    p.add_argument(
+        "--weights",
+        nargs="+",
+        type=float,
+        metavar="H",
+        help="run the same scenarios again with H_v = H_omega = H (> 0) for each H, at the "
+        f"sampled points, with {' '.join(WEIGHT_VARIANTS)}: the page's table of H x barrier "
+        "(default: none; the benchmark's own H is 1)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the drawn scenarios (default 0)")
     p.add_argument(

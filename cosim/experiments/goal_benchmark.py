@@ -54,6 +54,7 @@ from cosim.experiments.goal_defaults import (
     DEFAULT_TS,
     SAMPLED_VARIANTS,
     STOP_TIME,
+    WEIGHT_VARIANTS,
 )
 from cosim.experiments.obstacles import ellipse_coefficients
 from cosim.experiments.scenarios import Scenario, document_toml
@@ -282,9 +283,15 @@ def draw_scenarios(
     return out
 
 
-def goal_scenario(draw: GoalDraw, stop_time: float = STOP_TIME) -> Scenario:
-    """The scenario of a draw: controller qp, H_v = H_omega = 1, its ellipses."""
-    params = ControllerParams(**PARAMS, obstacles=tuple(e.coefficients for e in draw.ellipses))
+def goal_scenario(
+    draw: GoalDraw, stop_time: float = STOP_TIME, weight: float | None = None
+) -> Scenario:
+    """The scenario of a draw: controller qp, H_v = H_omega = 1 (or ``weight``), its
+    ellipses."""
+    weights = {} if weight is None else {"H_v": float(weight), "H_omega": float(weight)}
+    params = ControllerParams(
+        **(PARAMS | weights), obstacles=tuple(e.coefficients for e in draw.ellipses)
+    )
     x, y, theta = draw.start
     where = "far-away circle (control group)" if draw.obstacles == 0 else "in the way"
     shapes = "; ".join(
@@ -301,11 +308,29 @@ def goal_scenario(draw: GoalDraw, stop_time: float = STOP_TIME) -> Scenario:
     )
 
 
+def weight_folder(weight: float) -> str:
+    """The folder of ``scenarios/`` holding the draws with H = ``weight`` I."""
+    return f"H_{weight:g}"
+
+
+def row_weight(row: dict[str, Any]) -> float:
+    """H_v (= H_omega) of a row's scenario: from its folder ``scenarios/H_<w>/``, else the
+    benchmark's PARAMS."""
+    folder = Path(row["scenario"]).parent.name
+    return float(folder[2:]) if folder.startswith("H_") else float(PARAMS["H_v"])
+
+
 def write_scenarios(
-    out_dir: str | Path, draws: Sequence[GoalDraw], stop_time: float = STOP_TIME
+    out_dir: str | Path,
+    draws: Sequence[GoalDraw],
+    stop_time: float = STOP_TIME,
+    weight: float | None = None,
 ) -> list[Path]:
-    """``out_dir/scenarios/<name>.toml`` of every draw (atomically); their paths."""
+    """``out_dir/scenarios/<name>.toml`` of every draw (atomically), or with H = ``weight``
+    I in ``out_dir/scenarios/H_<weight>/``; their paths."""
     folder = Path(out_dir) / "scenarios"
+    if weight is not None:
+        folder = folder / weight_folder(weight)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for draw in draws:
@@ -314,7 +339,7 @@ def write_scenarios(
             f"# {draw.name}: drawn by `cosim benchmark-goal` (cosim.experiments.goal_benchmark)\n"
         )
         with atomic_writer(path) as f:
-            f.write(header + document_toml(goal_scenario(draw, stop_time).as_document()))
+            f.write(header + document_toml(goal_scenario(draw, stop_time, weight).as_document()))
         paths.append(path)
     return paths
 
@@ -365,6 +390,31 @@ def benchmark_configs(
                     if DEFAULT_SETTINGS.replace(**settings).redundant:
                         continue
                     out.append(RunConfig.of(sc, **settings, stop_time=stop_time, engine=engine))
+    return list(dict.fromkeys(out))
+
+
+def weight_configs(
+    scenario_paths: Sequence[str | Path],
+    Ts: Sequence[float] = DEFAULT_TS,
+    delays: Sequence[int] = DEFAULT_DELAYS,
+    stop_time: float = STOP_TIME,
+    engine: str = "native",
+) -> list:
+    """The runs of the weight table: WEIGHT_VARIANTS at every sampled Ts x d (those with
+    the predictor at d > 0 only) for the scenario files of another H."""
+    from cosim.experiments.sweep import RunConfig
+
+    out = []
+    for path in scenario_paths:
+        for ts in Ts:
+            for d in delays:
+                for v in WEIGHT_VARIANTS:
+                    settings = variant_settings(v) | {"Ts": float(ts), "delay_samples": int(d)}
+                    if DEFAULT_SETTINGS.replace(**settings).redundant:
+                        continue
+                    out.append(
+                        RunConfig.of(str(path), **settings, stop_time=stop_time, engine=engine)
+                    )
     return list(dict.fromkeys(out))
 
 
@@ -471,6 +521,7 @@ def run_benchmark(
     engine: str = "native",
     how: Any = None,
     command: str = "",
+    weights: Sequence[float] = (),
 ) -> dict[str, Any]:
     """Draw, write the scenario files, run every configuration through the study pipeline
     (``cosim.experiments.pipeline.execute`` with ``how``, an ``Execution``: cached in
@@ -484,6 +535,11 @@ def run_benchmark(
     draws = [d for k in obstacles for d in draw_scenarios(n, k, seed)]
     paths = write_scenarios(out, draws, stop_time)
     configs = benchmark_configs(paths, Ts, delays, variants, stop_time, engine)
+    weights = [float(w) for w in dict.fromkeys(weights) if float(w) != PARAMS["H_v"]]
+    for w in weights:
+        configs += weight_configs(
+            write_scenarios(out, draws, stop_time, w), Ts, delays, stop_time, engine
+        )
     result = execute(Plan("goal_runs", configs), out, how)
     picked = pick_example(result["rows"])
     example = None
@@ -500,6 +556,7 @@ def run_benchmark(
         "Ts": [float(t) for t in Ts],
         "delay_samples": [int(d) for d in delays],
         "variants": list(variants) if variants is not None else None,
+        "weights": weights,
         "seed": seed,
         "stop_time": stop_time,
         "engine": engine,

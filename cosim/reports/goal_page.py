@@ -25,7 +25,13 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from cosim.engine.results import atomic_writer  # noqa: E402
-from cosim.experiments.goal_benchmark import BASELINE, data_path, row_variant  # noqa: E402
+from cosim.experiments.goal_benchmark import (  # noqa: E402
+    BASELINE,
+    PARAMS,
+    data_path,
+    row_variant,
+    row_weight,
+)
 from cosim.experiments.metrics import diverged  # noqa: E402
 from cosim.experiments.scenarios import scenario_from_dict  # noqa: E402
 from cosim.reports.plots import Trace, color, path_figure  # noqa: E402
@@ -107,10 +113,11 @@ def cells(data: dict[str, Any]) -> list[dict[str, Any]]:
     """Counts per (obstacle count, Ts, d, variant), the baseline first in each group; the
     failed runs count as runs that are neither safe nor parked."""
     counts = _obstacle_counts(data)
-    seen = list(dict.fromkeys(row_variant(r) for r in data["rows"] + data["failed"]))
+    rows = [r for r in data["rows"] + data["failed"] if row_weight(r) == PARAMS["H_v"]]
+    seen = list(dict.fromkeys(row_variant(r) for r in rows))
     order = sorted(seen, key=lambda v: (v != BASELINE, seen.index(v)))
     groups: dict[tuple, list[dict[str, Any]]] = {}
-    for r in data["rows"] + data["failed"]:
+    for r in rows:
         k = counts.get(Path(r["scenario"]).name, -1)
         key = (k, *timing_key(r), order.index(row_variant(r)))
         groups.setdefault(key, []).append(r)
@@ -137,6 +144,84 @@ def cells(data: dict[str, Any]) -> list[dict[str, Any]]:
             }
         )
     return out
+
+
+def weight_cells(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """Counts per (Ts, d, H, variant) over every obstacle count, for the variants run with
+    the other weights (``--weights``) and H = 1 itself, at the sampled points."""
+    weights = data["info"].get("weights") or []
+    if not weights:
+        return []
+    other = [r for r in data["rows"] + data["failed"] if row_weight(r) != PARAMS["H_v"]]
+    variants = list(dict.fromkeys(row_variant(r) for r in other))
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in data["rows"] + data["failed"]:
+        if r["Ts"] == 0.0 or row_variant(r) not in variants:
+            continue
+        key = (*timing_key(r), row_weight(r), variants.index(row_variant(r)))
+        groups.setdefault(key, []).append(r)
+    out = []
+    for (ts, d, w, vi), sel in sorted(groups.items()):
+        outcomes = [_outcome(r) for r in sel]
+        t_park = [r["t_park"] for r, o in zip(sel, outcomes, strict=True) if o["parked"]]
+        t_park = [t for t in t_park if t is not None]
+        out.append(
+            {
+                "Ts": ts,
+                "delay_samples": d,
+                "weight": w,
+                "variant": variants[vi],
+                "n": len(sel),
+                **{key: sum(o[key] for o in outcomes) for key, _ in FRACTIONS},
+                "median_t_park": float(np.median(t_park)) if t_park else None,
+            }
+        )
+    return out
+
+
+def _weight_table(data: dict[str, Any]) -> list[str]:
+    """The table of H x barrier (and the other options of WEIGHT_VARIANTS): parked and
+    safe over every obstacle count, per sampled timing."""
+    wc = weight_cells(data)
+    if not wc:
+        return []
+    level = f"{100 * LEVEL:g} %"
+    variants = list(dict.fromkeys(c["variant"] for c in wc))
+    lines = [
+        "",
+        "## What the weight H costs",
+        "",
+        "The same scenarios (every obstacle count together) with H = H_v I = H_omega I "
+        "for H in "
+        + ", ".join(f"{w:g}" for w in sorted({c["weight"] for c in wc}))
+        + ", at the sampled points: parked ["
+        + level
+        + " CI] and safe, and the median "
+        "t_park. `+fade` is the faded barrier (`barrier = 1`, docs/theory.md section 8).",
+        "",
+        "| timing | H | " + " | ".join(f"`{v}` parked / safe / t_park" for v in variants) + " |",
+        "|---|---|" + "---|" * len(variants),
+    ]
+    keys = sorted({(c["Ts"], c["delay_samples"], c["weight"]) for c in wc})
+    for ts, d, w in keys:
+        cols = []
+        for v in variants:
+            c = next(
+                (
+                    c
+                    for c in wc
+                    if (c["Ts"], c["delay_samples"], c["weight"], c["variant"]) == (ts, d, w, v)
+                ),
+                None,
+            )
+            cols.append(
+                "—"
+                if c is None
+                else f"{_pct_ci(c['parked'], c['n'])} / {_pct(c['safe'], c['n'])} / "
+                f"{_seconds(c['median_t_park'])} (n = {c['n']})"
+            )
+        lines.append(f"| {timing_label(ts, d)} | {w:g} | " + " | ".join(cols) + " |")
+    return lines
 
 
 def _file_order(name: str) -> tuple[int, int, str]:
@@ -188,7 +273,10 @@ def render(data: dict[str, Any]) -> str:
         "obstacle, safe but stuck; `+detour` is the deadlock remedy (detour waypoints with "
         f"hysteresis, `{variant_assignment('qp+detour')}`); `+margin+predict` the sampled-data "
         "margin and the "
-        "delay predictor.",
+        "delay predictor; `+fade` the faded barrier "
+        f"(`{variant_assignment('qp+fade')}`, B = 1/h + s(h) eta^T H eta with s = h_fade / "
+        "(h_fade + h), docs/theory.md section 8), which leaves the robot its power away from "
+        "the obstacles.",
         "",
         "## What is measured and how",
         "",
@@ -239,7 +327,8 @@ def render(data: dict[str, Any]) -> str:
         f"scenarios/FILE --stop-time {info['stop_time']:g} --out OUT` (continuous) or `cosim run "
         f"--scenario scenarios/FILE --stop-time {info['stop_time']:g} --ts TS --delay-samples D "
         "--plant-steps-per-sample N --out OUT` (N = Ts / 1 ms; add `--margin-mode 1 "
-        "--predict-delay` for `+margin+predict`), with `--deadlock-mode 1` for `+detour`.",
+        "--predict-delay` for `+margin+predict`), with `--deadlock-mode 1` for `+detour` and "
+        "`--barrier 1` for `+fade`.",
         f"- **Versions**: safecosim {versions.get('safecosim') or 'unknown'}, commit "
         f"{versions.get('git_commit') or 'unknown'}; FMUs "
         f"`{info.get('fmu_versions') or 'unknown'}`.",
@@ -263,6 +352,7 @@ def render(data: dict[str, Any]) -> str:
             f"| {c['variant']} | {c['n']} | {frac} | {_seconds(c['median_t_park'])} |"
         )
     lines += ["", "## Findings", "", *_findings(data, cell_list)]
+    lines += _weight_table(data)
     lines += ["", "## Why parked and reached differ", "", WHY_HEADING]
     example = data.get("example")
     lines += ["", "## Typical paths", ""]
@@ -345,7 +435,7 @@ def _findings(data: dict[str, Any], cell_list: Sequence[dict[str, Any]]) -> list
                 f"{_pct(c['stuck'], c['n'])}, safe {_pct(c['safe'], c['n'])}"
             )
         out.append(text + ".")
-    out += _goal_check(cell_list) + _heading_gap(cell_list)
+    out += _best(cell_list) + _goal_check(cell_list) + _heading_gap(cell_list)
     same = _identical_detour_rows(data)
     if same is not None:
         equal, total = same
@@ -368,21 +458,17 @@ def _findings(data: dict[str, Any], cell_list: Sequence[dict[str, Any]]) -> list
 #: Why a run can reach the goal without its heading (prose without numbers: the numbers
 #: are in the table and the findings).
 WHY_HEADING = (
-    "*Parked* asks for the goal pose, *reached* for the goal position. The paper's strict "
-    "Lyapunov function contains alpha and phi, so its analysis promises theta -> 0 as "
-    "well; in the runs the heading is often not settled when the robot is within microns "
-    "of the goal. In the runs we traced (e.g. goal_1obs_14, also in continuous time, "
-    "where theta swings between rho = 1e-4 and 1e-5 m) the QP, whose CLF row the "
-    "relaxation delta may give up at the "
-    "price m, lets the CLF grow while the robot passes close by the origin; phi = "
-    "atan2(y, x) then swings through a large angle, and the robot comes to rest inside "
-    "the parking radius with the heading it has when rho reaches the blend into braking "
-    "(docs/theory.md, section 4). It happens in continuous time too, with and without the "
-    "remedy (which only changes where the CLF aims while the robot is near a keep-out "
-    "ellipse), and more often the longer the sample period (the counts per timing are in "
-    "the findings). It is a property of the paper's QP at the goal, not of the obstacles. "
-    "The remedy's own job, no run held in front of an obstacle, is measured by *stuck* "
-    "and *reached*."
+    "*Parked* asks for the goal pose at rest over the last second of the run, *reached* "
+    "for the goal position at its end. With the paper's barrier the CBF row caps the "
+    "power everywhere, far from every obstacle too (docs/theory.md, section 8.1): E dE/dt "
+    "<= alpha_B for the kinetic energy E = eta^T H eta, so with H = I the robot cannot "
+    "turn fast; the polar law asks for turning at every scale (section 8.2), so the "
+    "position converges while the heading does not: the robot spins on the goal in "
+    "continuous time, and sampled it reaches the blend into braking (docs/theory.md, "
+    "section 4) with the heading unsettled, where braking freezes it. It happens with and "
+    "without obstacles in the way (the control group) and with and without the remedy. The "
+    "faded barrier (`+fade`) leaves the power free away from the obstacles. The remedy's "
+    "own job, no run held in front of an obstacle, is measured by *stuck* and *reached*."
 )
 #: The issue's goal for the remedy: every run safe, at least this fraction parked.
 PARK_GOAL = 0.95
@@ -394,7 +480,7 @@ def _goal_check(cell_list: Sequence[dict[str, Any]]) -> list[str]:
     parked)."""
     out = []
     for c in cell_list:
-        if not c["variant"].endswith("+detour"):
+        if "+detour" not in c["variant"]:
             continue
         n, where = (
             c["n"],
@@ -414,6 +500,30 @@ def _goal_check(cell_list: Sequence[dict[str, Any]]) -> list[str]:
                 f"{c['stuck']}/{n}"
             )
         out.append(text + ".")
+    return out
+
+
+def _best(cell_list: Sequence[dict[str, Any]]) -> list[str]:
+    """Per obstacle count and timing: the variant that parks most among those safe in
+    every run, and whether it meets the goal (100 % safe, >= PARK_GOAL parked)."""
+    by_group: dict[tuple, list[dict[str, Any]]] = {}
+    for c in cell_list:
+        by_group.setdefault((c["obstacles"], c["Ts"], c["delay_samples"]), []).append(c)
+    out = []
+    for (k, ts, d), sel in by_group.items():
+        safe = [c for c in sel if c["safe"] == c["n"]]
+        where = f"{_obstacles_label(k)} obstacle(s), {timing_label(ts, d)}"
+        if not safe:
+            out.append(f"- Best variant, {where}: none is safe in every run.")
+            continue
+        best = max(safe, key=lambda c: (c["parked"] / c["n"], -sel.index(c)))
+        met = best["parked"] >= PARK_GOAL * best["n"]
+        out.append(
+            f"- Best variant, {where}: `{best['variant']}` parks in "
+            f"{best['parked']}/{best['n']} ({_pct_ci(best['parked'], best['n'])}), safe in "
+            f"every run: the goal (≥ {100 * PARK_GOAL:g} % parked, all safe) is "
+            f"**{'met' if met else 'not met'}**."
+        )
     return out
 
 
