@@ -268,6 +268,7 @@ def _statistical_study(args: argparse.Namespace) -> int:
             test=SequentialTest(TARGET, LEVEL),
             seed=args.seed,
             engine=engine,
+            stop_on=(),  # run as the study's runs are, so that those are its first ones
             how=how,
             log=None if args.quiet else print,
         )

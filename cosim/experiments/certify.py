@@ -5,7 +5,8 @@ random initial states of the scenario's ``[region]`` (``ic_region``, seeded, the
 states for every Ts) come in batches through the study pipeline until the sequential
 test (``cosim.experiments.sequential``) decides the point: certified (the upper bound
 of P(violation) <= target), refuted, or undecided at the run budget. A run counts as a
-violation if it left the safe set, did not complete (safety not shown) or failed.
+violation if it left the safe set, did not complete (safety not shown) or failed; it
+stops at its first violation or when it diverges (``stop_on``: its answer is known).
 
 The answer of a group is the largest Ts such that it and every smaller Ts of the grid are
 certified. A point above one that is refuted or undecided cannot change that answer: it
@@ -40,6 +41,7 @@ from cosim.experiments.sequential import (
     Decision,
     SequentialTest,
 )
+from cosim.experiments.stop_defaults import STOP_ON
 from cosim.experiments.sweep import RunConfig
 from fmu_controller.settings import SETTINGS, variant_of, variant_settings
 
@@ -86,11 +88,24 @@ def largest_certified(points: Sequence[Point]) -> float | None:
     return best
 
 
-def _config(p: Point, state: tuple[float, ...], i: int, engine: str, stop: float | None):
+def _config(
+    p: Point,
+    state: tuple[float, ...],
+    i: int,
+    engine: str,
+    stop: float | None,
+    stop_on: tuple[str, ...],
+):
     common = {} if stop is None else {"stop_time": stop}
     settings = variant_settings(p.variant) | {"Ts": p.Ts, "delay_samples": p.delay_samples}
     return RunConfig.of(
-        p.scenario, **settings, initial_state=state, ic_index=i, engine=engine, **common
+        p.scenario,
+        **settings,
+        initial_state=state,
+        ic_index=i,
+        engine=engine,
+        stop_on=stop_on,
+        **common,
     )
 
 
@@ -106,6 +121,7 @@ def certify(
     engine: str = "native",
     stop_time: float | None = None,
     lookahead: int = 2,
+    stop_on: tuple[str, ...] = STOP_ON,
     how: Execution | None = None,
     log: Any = None,
 ) -> dict[str, Any]:
@@ -140,7 +156,8 @@ def certify(
             end = test.next_look(p.n)
             spans.append((p, end))
             configs += [
-                _config(p, states[p.scenario][i], i, engine, stop_time) for i in range(p.n, end)
+                _config(p, states[p.scenario][i], i, engine, stop_time, stop_on)
+                for i in range(p.n, end)
             ]
         data = execute(Plan("certify_runs", configs, keep=KEEP), out_dir, how)
         rounds, runs = rounds + 1, runs + len(configs)
