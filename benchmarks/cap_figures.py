@@ -3,8 +3,8 @@ one that parks.
 
 goal_1obs_14 of the goal benchmark (docs/scenarios/, seed 0), the paper's QP with H = I
 in continuous time (the continuous-time reference with its closed-form braking tail at
-rest), with the paper's barrier (``barrier = 0``) and with the faded one (``barrier =
-1``): theta (wrapped), omega, the CLF calV and the QP's active set against time, and rho
+rest), with the paper's barrier (variant ``qp``) and with the faded one (``qp+fade``):
+theta (wrapped), omega, the CLF calV and the QP's active set against time, and rho
 on a log scale. Writes ``docs/figures/cap_spin_vs_park.png`` and prints the parking
 metrics of both runs. Run: ``.venv/bin/python benchmarks/cap_figures.py``.
 """
@@ -23,17 +23,18 @@ from matplotlib.figure import Figure  # noqa: E402
 from cosim.experiments.metrics import wrap_angle  # noqa: E402
 from cosim.experiments.reference import simulate_reference  # noqa: E402
 from cosim.experiments.scenarios import load_scenario  # noqa: E402
+from fmu_controller.settings import variant_settings
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "docs" / "scenarios" / "goal_1obs_14.toml"
 OUT = ROOT / "docs" / "figures" / "cap_spin_vs_park.png"
-LABELS = {0: "paper's barrier (barrier = 0)", 1: "faded barrier (barrier = 1)"}
+LABELS = {"qp": "paper's barrier (qp)", "qp+fade": "faded barrier (qp+fade)"}
 
 
 def runs(scenario: Path = SCENARIO) -> dict[int, object]:
     """The two continuous-time references, by barrier."""
     sc = load_scenario(scenario)
-    return {b: simulate_reference(sc.replace(barrier=b), rest=True) for b in LABELS}
+    return {v: simulate_reference(sc.replace(**variant_settings(v)), rest=True) for v in LABELS}
 
 
 def figure(results: dict[int, object], title: str) -> Figure:
@@ -76,7 +77,7 @@ def main() -> None:
     for b, r in results.items():
         s = r.summary()
         print(
-            f"barrier {b}: parked {s['parked']}, t_park {s['t_park']}, final theta "
+            f"{b}: parked {s['parked']}, t_park {s['t_park']}, final theta "
             f"{s['final_theta']:.4g} rad, final omega {s['final_omega']:.3g} rad/s, final rho "
             f"{s['final_rho']:.3g} m, min h {s['min_h']:.4g}, t_rest {r.solver['t_rest']}"
         )

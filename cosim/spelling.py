@@ -49,15 +49,25 @@ def hand_written_sources(root: Path | str = ROOT) -> list[Path]:
     return out
 
 
+def pattern(name: str) -> re.Pattern[str]:
+    """How a setting's name is spelled in code: a snake-case name (``some_mode``) as a
+    word anywhere; a plain English word (``gain``) only in code forms (a keyword or an
+    assignment ``gain =``, a string ``"gain"``, an attribute ``.gain``, an option
+    ``--gain``), not in prose such as "the loop gain"."""
+    n = re.escape(name)
+    if "_" in name:
+        return re.compile(rf"\b{n}\b")
+    return re.compile(rf"\b{n}\s*=(?!=)|[\"']{n}[\"']|\.{n}\b|--{n}\b")
+
+
 def spellings(root: Path | str = ROOT) -> dict[str, list[str]]:
-    """``{setting: [files spelling its name as a word]}`` for every controller setting."""
+    """``{setting: [files spelling its name]}`` (``pattern``) for every controller setting."""
     texts = {
         p.as_posix(): (Path(root) / p).read_text(encoding="utf-8")
         for p in hand_written_sources(root)
     }
     return {
-        s.name: [f for f, text in texts.items() if re.search(rf"\b{re.escape(s.name)}\b", text)]
-        for s in SETTINGS
+        s.name: [f for f, text in texts.items() if pattern(s.name).search(text)] for s in SETTINGS
     }
 
 

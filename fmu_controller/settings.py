@@ -373,3 +373,14 @@ def variant_assignment(variant: str) -> str:
         for s in OPTIONS
         if values[s.name] != s.default
     )
+
+
+def variant_options(variant: str) -> str:
+    """What a variant's options set, as ``cosim run`` options: ``--margin-mode 1
+    --predict-delay``."""
+    values = variant_settings(variant)
+    return " ".join(
+        s.option if s.kind is bool else f"{s.option} {values[s.name]}"
+        for s in OPTIONS
+        if values[s.name] != s.default
+    )

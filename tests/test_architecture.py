@@ -329,3 +329,14 @@ def test_readme_layout_lists_every_top_level_folder() -> None:
     readme = (root / "README.md").read_text(encoding="utf-8")
     missing = [d for d in sorted(folders) if f"| `{d}/` |" not in readme]
     assert missing == [], missing
+
+
+def test_a_plain_word_setting_counts_in_code_forms_not_in_prose() -> None:
+    from cosim import spelling
+
+    word = spelling.pattern("barrier")
+    for code in ('sc.replace(barrier=1)', 'values["barrier"]', "s.barrier", "--barrier 1"):
+        assert word.search(code), code
+    for prose in ("the faded barrier (B = 1/h)", "barrier: the paper's", "barriers"):
+        assert not word.search(prose), prose
+    assert spelling.pattern("margin_mode").search("the margin_mode of a run")

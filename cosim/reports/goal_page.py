@@ -36,7 +36,7 @@ from cosim.experiments.metrics import diverged  # noqa: E402
 from cosim.experiments.scenarios import scenario_from_dict  # noqa: E402
 from cosim.reports.plots import Trace, color, path_figure  # noqa: E402
 from cosim.reports.statistics import LEVEL, clopper_pearson  # noqa: E402
-from fmu_controller.settings import variant_assignment  # noqa: E402
+from fmu_controller.settings import variant_assignment, variant_options  # noqa: E402
 
 PAGE = "goal-reaching.md"
 FIGURE_DIR = "figures"
@@ -197,7 +197,8 @@ def _weight_table(data: dict[str, Any]) -> list[str]:
         + ", at the sampled points: parked ["
         + level
         + " CI] and safe, and the median "
-        "t_park. `+fade` is the faded barrier (`barrier = 1`, docs/theory.md section 8).",
+        f"t_park. `+fade` is the faded barrier (`{variant_assignment('qp+fade')}`, "
+        "docs/theory.md section 8).",
         "",
         "| timing | H | " + " | ".join(f"`{v}` parked / safe / t_park" for v in variants) + " |",
         "|---|---|" + "---|" * len(variants),
@@ -328,7 +329,7 @@ def render(data: dict[str, Any]) -> str:
         f"--scenario scenarios/FILE --stop-time {info['stop_time']:g} --ts TS --delay-samples D "
         "--plant-steps-per-sample N --out OUT` (N = Ts / 1 ms; add `--margin-mode 1 "
         "--predict-delay` for `+margin+predict`), with `--deadlock-mode 1` for `+detour` and "
-        "`--barrier 1` for `+fade`.",
+        f"`{variant_options('qp+fade')}` for `+fade`.",
         f"- **Versions**: safecosim {versions.get('safecosim') or 'unknown'}, commit "
         f"{versions.get('git_commit') or 'unknown'}; FMUs "
         f"`{info.get('fmu_versions') or 'unknown'}`.",
