@@ -6,7 +6,8 @@ The plan: both examples x nominal, pmn, qp x Ts = 5, 10, 20 ms x d = 0, 1, stop 
 each, the FMUs shipped as bytes), started and warmed up by a run outside the timing; then
 every repetition executes the whole plan through the study pipeline with an empty cache
 (``cosim.experiments.pipeline.execute``), timed from the call to its return. For reference,
-the local process pool (``--jobs 2``) runs the same plan. The settings take turns within
+the local process pool (``--jobs 1`` and ``--jobs 2``: the scaling the machine allows)
+runs the same plan. The settings take turns within
 each repetition, so a machine's changing load falls on all of them alike. Prints the
 medians, the runs per second, the median time of one run inside its worker (it grows when
 the cores are shared) and the ratio of 1 worker to 2 (the speed-up; at most the number of
@@ -73,6 +74,7 @@ def main() -> None:
     settings = {
         "local:1 (1 dask worker)": Execution(FMU_DIR, scheduler="local:1", progress=False),
         "local:2 (2 dask workers)": Execution(FMU_DIR, scheduler="local:2", progress=False),
+        "process pool, --jobs 1": Execution(FMU_DIR, jobs=1, progress=False),
         "process pool, --jobs 2": Execution(FMU_DIR, jobs=2, progress=False),
     }
     walls: dict[str, list[float]] = {name: [] for name in settings}
@@ -99,8 +101,9 @@ def main() -> None:
     print(f"load average {os.getloadavg()[0]:.1f} at the end (other processes share the cores)")
     one, two = medians["local:1 (1 dask worker)"], medians["local:2 (2 dask workers)"]
     print(f"ratio 1 worker / 2 workers: {one / two:.2f}")
-    pool = medians["process pool, --jobs 2"]
-    print(f"ratio 2 dask workers / process pool of 2: {two / pool:.2f}")
+    pool1, pool2 = medians["process pool, --jobs 1"], medians["process pool, --jobs 2"]
+    print(f"ratio --jobs 1 / --jobs 2 (the machine's own scaling): {pool1 / pool2:.2f}")
+    print(f"ratio 2 dask workers / process pool of 2: {two / pool2:.2f}")
 
 
 if __name__ == "__main__":

@@ -50,6 +50,16 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1", "[::1]")
 #: cluster to close.
 CONNECT_TIMEOUT = 30.0
 CLOSE_TIMEOUT = 10.0
+#: dask settings of the local cluster's workers: no 10 ms stack sampler, slower ticks and
+#: monitors. Their threads take the GIL from the run's thread (fmpy's master is Python);
+#: runs took about 10 % longer with dask's defaults (benchmarks/bench_cluster.py).
+QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.tick.limit": "30s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
 
 
 class DigestError(ValueError):
@@ -205,12 +215,14 @@ class ClusterExecutor(Executor):
         import atexit
         import logging
 
+        import dask
         import distributed
 
         atexit.register(self.shutdown)  # unless shut down before (idempotent)
 
         if self.scheduler.local:
-            with _interrupt_ignored():  # the workers inherit it: Ctrl-C is this process's
+            # the workers inherit SIG_IGN (Ctrl-C is this process's) and get the settings
+            with _interrupt_ignored(), dask.config.set(QUIET_WORKERS):
                 self._cluster = distributed.LocalCluster(
                     n_workers=self.scheduler.workers,
                     threads_per_worker=1,
