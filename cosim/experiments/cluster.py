@@ -52,7 +52,7 @@ CONNECT_TIMEOUT = 30.0
 CLOSE_TIMEOUT = 10.0
 #: dask settings of the local cluster's workers: no 10 ms stack sampler, slower ticks and
 #: monitors. Their threads take the GIL from the run's thread (fmpy's master is Python);
-#: runs took about 10 % longer with dask's defaults (benchmarks/bench_cluster.py).
+#: runs took about 7 % longer with dask's defaults (0.170 s against 0.158 s, docs/cluster.md).
 QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
